@@ -1,0 +1,1 @@
+"""Command line: one module per command group; parse, call the package API, print."""
