@@ -1,0 +1,17 @@
+"""Device selection that fails clearly instead of deep inside torch."""
+
+from __future__ import annotations
+
+from roadsight.core.errors import RoadsightError
+
+
+def resolve_device(name: str = "auto"):
+    """``auto`` -> cuda when available, else cpu; an unavailable device is a RoadsightError."""
+    import torch
+
+    if name == "auto":
+        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+    device = torch.device(name)
+    if device.type == "cuda" and not torch.cuda.is_available():
+        raise RoadsightError(f"device {name!r} requested but CUDA is not available here")
+    return device

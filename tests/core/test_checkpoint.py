@@ -1,0 +1,68 @@
+from __future__ import annotations
+
+import pickle
+
+import pytest
+import torch
+
+from roadsight.core.checkpoint import load_checkpoint, save_checkpoint
+from roadsight.core.errors import CheckpointError
+
+
+def _save(path, task="detect"):
+    model = torch.nn.Linear(3, 2)
+    optim = torch.optim.SGD(model.parameters(), lr=0.1, momentum=0.9)
+    save_checkpoint(path, task=task, config={"name": "tiny"}, model=model, optimizer=optim,
+                    step=7, metrics={"map": 0.5})
+    return model
+
+
+def test_round_trip_keeps_every_field(tmp_path):
+    path = tmp_path / "c.pt"
+    model = _save(path)
+    state = load_checkpoint(path, "detect")
+    assert set(state) == {"format", "version", "task", "config", "model", "optimizer",
+                          "scheduler", "step", "rng", "metrics"}
+    assert state["step"] == 7 and state["config"] == {"name": "tiny"}
+    assert torch.equal(state["model"]["weight"], model.weight)
+
+
+def test_wrong_task_is_refused(tmp_path):
+    path = tmp_path / "c.pt"
+    _save(path, task="drive")
+    with pytest.raises(CheckpointError, match="for task 'drive', not 'detect'"):
+        load_checkpoint(path, "detect")
+
+
+def test_truncated_checkpoint_is_a_clear_error(tmp_path):
+    path = tmp_path / "c.pt"
+    _save(path)
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) // 2])
+    with pytest.raises(CheckpointError, match="truncated or corrupt"):
+        load_checkpoint(path)
+
+
+class _Evil:
+    def __reduce__(self):
+        return (print, ("pwned",))
+
+
+def test_pickle_with_code_is_refused(tmp_path):
+    path = tmp_path / "evil.pt"
+    torch.save({"format": "roadsight", "payload": _Evil()}, path)
+    with pytest.raises(CheckpointError, match="refused to load"):
+        load_checkpoint(path)
+    plain = tmp_path / "plain.pkl"
+    plain.write_bytes(pickle.dumps(_Evil()))
+    with pytest.raises(CheckpointError):
+        load_checkpoint(plain)
+
+
+def test_missing_file_and_foreign_payload(tmp_path):
+    with pytest.raises(CheckpointError, match="not found"):
+        load_checkpoint(tmp_path / "none.pt")
+    foreign = tmp_path / "foreign.pt"
+    torch.save({"state_dict": {}}, foreign)
+    with pytest.raises(CheckpointError, match="not a roadsight checkpoint"):
+        load_checkpoint(foreign)
