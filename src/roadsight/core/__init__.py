@@ -1,0 +1,1 @@
+"""Task-independent foundations: errors, atomic writes, configs, checkpoints, seeding, training loop."""

@@ -1,1 +1,1 @@
-"""datasets"""
+"""torch Datasets and samplers on top of formats: detection frames, video clips, steering sequences."""

@@ -1,1 +1,1 @@
-"""detect"""
+"""Chapter 3: the one-stage multi-scale anchor-based still-image detector."""

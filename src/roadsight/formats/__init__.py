@@ -1,1 +1,1 @@
-"""formats"""
+"""File formats only (KITTI object, KITTI tracking, Udacity logs): parse, validate, write. numpy, no torch."""

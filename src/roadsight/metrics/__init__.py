@@ -1,1 +1,1 @@
-"""metrics"""
+"""Official metrics: the KITTI 2D protocol, tracking (TrackEval), steering errors. numpy, no torch."""

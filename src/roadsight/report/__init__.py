@@ -1,1 +1,1 @@
-"""report"""
+"""Plots (matplotlib, Agg) and the HTML report of a run."""

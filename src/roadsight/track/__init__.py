@@ -1,1 +1,1 @@
-"""track"""
+"""Online tracking-by-detection: motion model, association, track lifecycle."""

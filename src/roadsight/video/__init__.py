@@ -1,1 +1,1 @@
-"""video"""
+"""Chapter 4: temporal (LSTM) detectors on top of the frozen still-image detector."""
