@@ -1,1 +1,4 @@
-"""File formats only (KITTI object, KITTI tracking, Udacity logs): parse, validate, write. numpy, no torch."""
+"""File formats only (KITTI object, KITTI tracking, Udacity logs).
+
+Parse, validate with path:line errors, write atomically. numpy only, never torch.
+"""
