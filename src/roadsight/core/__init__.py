@@ -1,1 +1,4 @@
-"""Task-independent foundations: errors, atomic writes, configs, checkpoints, seeding, training loop."""
+"""Task-independent foundations.
+
+Errors, atomic writes, configs, checkpoints, seeding, the shared training loop.
+"""

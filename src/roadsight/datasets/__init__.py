@@ -1,1 +1,4 @@
-"""torch Datasets and samplers on top of formats: detection frames, video clips, steering sequences."""
+"""torch Datasets and samplers on top of formats.
+
+Detection frames, video clips, steering sequences (N sequences x M frames).
+"""

@@ -1,1 +1,4 @@
-"""Official metrics: the KITTI 2D protocol, tracking (TrackEval), steering errors. numpy, no torch."""
+"""Official metrics: the KITTI 2D protocol, tracking (TrackEval), steering errors.
+
+numpy only, never torch, so evaluating starts fast.
+"""

@@ -1,0 +1,37 @@
+"""``roadsight demo``: the main job."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import click
+
+
+@click.command("demo")
+@click.option("--budget", type=click.Choice(["small", "full"]), default="small",
+              show_default=True,
+              help="small: about 30 minutes on 2 CPU cores; full: the document's recipes "
+                   "(overnight or on a GPU).")
+@click.option("--out", type=click.Path(path_type=Path), default=Path("runs/demo"),
+              show_default=True, help="Folder for every stage's output and report.html.")
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Seed of the synthetic world and of every random choice.")
+@click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True,
+              help="Processes used to render synthetic data.")
+@click.option("--force", is_flag=True,
+              help="Redo every stage (by default stages finished before are skipped).")
+def command(budget: str, out: Path, seed: int, workers: int, force: bool) -> None:
+    """Run the whole pipeline on the synthetic world and write OUT/report.html.
+
+    Stages: synthesise KITTI object data, evaluate with the official KITTI protocol, then
+    (as they are built) train and export the detector, the video detector and tracker, and
+    the steering models. Each stage caches its output, so an interrupted demo resumes.
+    """
+    from roadsight.demo.pipeline import run_demo
+
+    outcomes, report = run_demo(out, budget, seed, workers, force)
+    for outcome in outcomes:
+        table = outcome.summary.get("table")
+        if table:
+            click.echo(f"\n{outcome.title}\n{table}")
+    click.echo(f"\nreport: {report}")

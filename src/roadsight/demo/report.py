@@ -1,0 +1,55 @@
+"""The demo's report: tables next to the source document's numbers, plots, timings."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from roadsight import __version__
+from roadsight.demo.runner import StageOutcome
+from roadsight.report.html import Report, machine_description
+
+AP_HEADER = ["class", "AP|R40 Easy", "Mod", "Hard", "AP|R11 Easy", "Mod", "Hard"]
+
+
+def _simulated_detector(report: Report, outcome: StageOutcome) -> None:
+    summary = outcome.summary
+    report.heading("KITTI 2D evaluation of a simulated detector")
+    report.text(f"Noisy detections made from the labels of {summary['val_frames']} validation "
+                "frames (misses grow with smallness, occlusion and truncation; box jitter; "
+                "Van/Car and Person_sitting/Pedestrian confusions; false positives), scored "
+                "with roadsight's implementation of the official KITTI devkit. These numbers "
+                "measure the noise model, not a network: they show the evaluator end to end.")
+    report.table(AP_HEADER, summary["rows"], caption="AP in percent; AP|R40 is official")
+    for plot in summary["plots"]:
+        report.image(plot, alt=f"precision-recall curve {Path(plot).stem}")
+
+
+def _synth_object(report: Report, outcome: StageOutcome) -> None:
+    summary = outcome.summary
+    report.heading("Synthetic world: KITTI object data")
+    per_frame = ", ".join(f"{k} {v:.2f}" for k, v in summary["per_frame"].items())
+    report.text(f"{summary['frames']} frames rendered. Objects per frame: {per_frame} "
+                "(KITTI has Car 3.8, Pedestrian 0.6, Cyclist 0.22, DontCare 1.5).")
+    report.image(outcome.folder / "preview.png", alt="contact sheet of synthetic frames")
+
+
+SECTIONS = {"synth-object": _synth_object, "simulated-detector": _simulated_detector}
+
+
+def write_report(path: Path, outcomes: list[StageOutcome], budget: str, seed: int,
+                 wall_s: float) -> Path:
+    """Write the self-contained HTML report of a demo run."""
+    report = Report(f"roadsight {__version__} demo report")
+    report.text(f"Budget {budget}, seed {seed}. Everything below was produced by this run on "
+                "the synthetic world; the source document's numbers are quoted where a "
+                "table has a counterpart.")
+    for outcome in outcomes:
+        SECTIONS[outcome.name](report, outcome)
+    report.heading("Stages and wall time")
+    rows = [[o.title, round(o.seconds, 1), "cached" if o.cached else "ran"] for o in outcomes]
+    rows.append(["whole demo (this invocation)", round(wall_s, 1), ""])
+    report.table(["stage", "seconds", ""], rows)
+    report.heading("Machine")
+    report.table(["what", "value"], machine_description())
+    report.write(path)
+    return path
