@@ -67,5 +67,7 @@ def write_image(path: str | Path, rgb: np.ndarray) -> None:
     if Path(path).suffix.lower() != ".png":
         raise ValueError(f"images are written as PNG; name the file .png, not {path}")
     buffer = io.BytesIO()
-    Image.fromarray(np.ascontiguousarray(pixels)).save(buffer, format="PNG")
+    # Fastest zlib level: ~4x quicker than PIL's default for ~3% larger files, and PNG stays
+    # lossless, so data-set generation is not bound by compression.
+    Image.fromarray(np.ascontiguousarray(pixels)).save(buffer, format="PNG", compress_level=1)
     atomic_write_bytes(path, buffer.getvalue())

@@ -1,0 +1,124 @@
+"""KITTI object data from the synthetic world: training/{image_2,label_2,calib} + ImageSets.
+
+Frame ``i`` of seed ``s`` is drawn from its own generator ``default_rng([s, i])``, so a frame
+does not depend on how many frames come before it or on how they are spread over worker
+processes: ``--workers`` changes the speed, never the data.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from tqdm import tqdm
+
+from roadsight.core.errors import RoadsightError
+from roadsight.formats.kitti_object import (
+    Calib,
+    KittiObjectRoot,
+    ObjectLabels,
+    random_split,
+    write_calib,
+    write_image,
+    write_labels,
+    write_split,
+)
+from roadsight.synth.camera import KITTI_BASELINE, Camera
+from roadsight.synth.labels import LabelRules, frame_labels, to_object_labels
+from roadsight.synth.layout import street_scene
+from roadsight.synth.road import CameraPose
+from roadsight.synth.scene import Scene
+
+VAL_FRACTION = 0.3
+
+# KITTI's velodyne-to-camera axes (x forward, y left, z up -> x right, y down, z forward)
+# with its lever arm; there is no lidar here, but tools that read the file expect it.
+_VELO_TO_CAM = np.array([[0.0, -1.0, 0.0, 0.0], [0.0, 0.0, -1.0, -0.08], [1.0, 0.0, 0.0, -0.27]])
+
+
+def calib_for(camera: Camera) -> Calib:
+    """The calib file of a synthetic frame: P2 = K [I | 0] is the camera that drew image_2."""
+    return Calib(P0=camera.projection(), P1=camera.projection(KITTI_BASELINE),
+                 P2=camera.projection(), P3=camera.projection(KITTI_BASELINE),
+                 R0_rect=np.eye(3), Tr_velo_to_cam=_VELO_TO_CAM.copy())
+
+
+@dataclass
+class ObjectFrame:
+    """One generated frame: the image and its label rows."""
+
+    image: np.ndarray  # (H, W, 3) uint8
+    labels: ObjectLabels
+
+
+def object_scene(seed: int, index: int) -> tuple[Scene, CameraPose, float]:
+    """The street of frame ``index`` and the camera pose (and arc length) it is seen from."""
+    rng = np.random.default_rng([seed, index])
+    scene, s, u = street_scene(rng, ego_lane=int(rng.integers(0, 2)))
+    X, Z, psi = scene.road.pose(s, u)
+    return scene, CameraPose(float(X), float(Z), float(psi + rng.normal(0, 0.02))), s
+
+
+def object_frame(seed: int, index: int, camera: Camera | None = None,
+                 rules: LabelRules | None = None, image: bool = True) -> ObjectFrame:
+    """Frame ``index`` of the object data set of ``seed`` (a new street every frame).
+
+    ``image=False`` skips shading (labels are identical; ``image`` is then None).
+    """
+    camera = camera or Camera.kitti()
+    scene, pose, s = object_scene(seed, index)
+    rng = np.random.default_rng([seed, index, 1])
+    frame, drawn = scene.render(camera, pose, s, rng, image=image)
+    objects, dontcare = frame_labels(frame.raster, drawn, scene, camera, pose,
+                                     rules or LabelRules())
+    return ObjectFrame(frame.image, to_object_labels(objects, dontcare))
+
+
+def frame_id(index: int) -> str:
+    return f"{index:06d}"
+
+
+def _write_one(job: tuple[Path, int, int, Camera]) -> int:
+    out, seed, index, camera = job
+    kitti = KittiObjectRoot(out)
+    fid = frame_id(index)
+    frame = object_frame(seed, index, camera)
+    write_image(kitti.image_path(fid), frame.image)
+    write_labels(kitti.label_path(fid), frame.labels)
+    write_calib(kitti.calib_path(fid), calib_for(camera))
+    return index
+
+
+def _map(jobs: list, workers: int, desc: str, fn=_write_one) -> Iterator:
+    if workers <= 1:
+        yield from tqdm(map(fn, jobs), total=len(jobs), desc=desc, unit="frame")
+        return
+    with multiprocessing.get_context("spawn").Pool(workers) as pool:
+        yield from tqdm(pool.imap_unordered(fn, jobs, chunksize=4), total=len(jobs), desc=desc,
+                        unit="frame")
+
+
+def write_object_set(out: str | Path, frames: int, seed: int, camera: Camera | None = None,
+                     workers: int = 1) -> KittiObjectRoot:
+    """Write ``frames`` frames as a KITTI object root under ``out`` with a 70/30 split."""
+    if frames < 1:
+        raise RoadsightError(f"--frames must be at least 1, not {frames}")
+    if workers < 1:
+        raise RoadsightError(f"--workers must be at least 1, not {workers}")
+    camera = camera or Camera.kitti()
+    root = Path(out)
+    (root / "training").mkdir(parents=True, exist_ok=True)
+    kitti = KittiObjectRoot(root)
+    for folder in (kitti.image_dir, kitti.label_dir, kitti.calib_dir):
+        folder.mkdir(parents=True, exist_ok=True)
+    jobs = [(root, seed, i, camera) for i in range(frames)]
+    for _ in _map(jobs, workers, "synth object"):
+        pass
+    ids = [frame_id(i) for i in range(frames)]
+    train, val = random_split(ids, VAL_FRACTION, seed) if frames >= 2 else (ids, [])
+    write_split(kitti.split_path("train"), train)
+    write_split(kitti.split_path("val"), val)
+    return kitti

@@ -1,0 +1,214 @@
+"""One frame: road plane and sky, cast shadows, z-buffered meshes, textures, fog, sensor.
+
+The order matters for realism and for labels alike: shadows darken only the ground (anything
+standing on it hides its own pixels of ground anyway), textures modulate faces after the depth
+test, fog follows the z-buffer depth, and the sensor model (exposure, contrast, white balance,
+gamma, lens blur, noise) runs last on the whole image, as a camera would.
+"""
+
+from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
+
+import numpy as np
+
+from roadsight.synth.camera import Camera
+from roadsight.synth.ground import ground_and_sky, noise_tiles
+from roadsight.synth.look import Look
+from roadsight.synth.mesh import FACADE, FOLIAGE, GLASS
+from roadsight.synth.raster import NEAR, Layer, Raster, convex_hull, fill_convex, rasterize
+from roadsight.synth.road import CameraPose, Road
+
+SHADOW_DISTANCE = 70.0  # metres: farther shadows are a few pixels and not worth drawing
+
+
+@dataclass
+class Frame:
+    """A rendered image and the raster it came from (for labels)."""
+
+    image: np.ndarray | None  # (H, W, 3) uint8 RGB; None when only labels were wanted
+    raster: Raster
+
+
+def _fog(look: Look, depth: np.ndarray) -> np.ndarray:
+    """Share of a surface's own colour left after aerial perspective at ``depth`` metres."""
+    return np.exp(-np.minimum(depth, 1e4) / look.fog_distance).astype(np.float32)
+
+
+def _shader(look: Look, sun_cam: np.ndarray):
+    def shade(normals: np.ndarray, colours: np.ndarray, depth: np.ndarray) -> np.ndarray:
+        lambert = np.clip(normals @ sun_cam, 0.0, None)[:, None]
+        # Sky light comes from above: faces looking up (n_y < 0) get more of it.
+        sky = (0.75 - 0.25 * normals[:, 1])[:, None]
+        lit = colours * (look.ambient * sky + look.sun * lambert)
+        fog = _fog(look, depth)[:, None]
+        return (look.haze + fog * (lit - look.haze)).astype(np.float32)
+
+    return shade
+
+
+def _shadow_mask(camera: Camera, sun_cam: np.ndarray, casters: list[np.ndarray]) -> np.ndarray:
+    """Pixels of the road plane in the shadow of any caster (point sets in camera coords)."""
+    mask = np.zeros((camera.height, camera.width), bool)
+    if sun_cam[1] > -0.05:  # sun at or below the horizon: no crisp shadows
+        return mask
+    h = camera.mount_height
+    for pts in casters:
+        if pts[:, 2].max() < NEAR or pts[:, 2].min() > SHADOW_DISTANCE:
+            continue
+        # Follow the light from each point down to the plane y = h.
+        t = (h - pts[:, 1]) / (-sun_cam[1])
+        ground = pts[:, [0, 2]] - t[:, None] * sun_cam[[0, 2]]
+        hull = convex_hull(np.concatenate([ground, pts[pts[:, 1] > h - 0.3][:, [0, 2]]]))
+        if len(hull) < 3:
+            continue
+        if hull[:, 1].max() < NEAR:
+            continue
+        if hull[:, 1].min() < NEAR:
+            hull = _clip_ground_polygon(hull)
+            if len(hull) < 3:
+                continue
+        uv = np.column_stack([camera.fx * hull[:, 0] / hull[:, 1] + camera.cx,
+                              camera.fy * h / hull[:, 1] + camera.cy])
+        fill_convex(mask, uv)
+    return mask
+
+
+def _clip_ground_polygon(poly: np.ndarray) -> np.ndarray:
+    """Clip an (x, z) polygon to z >= NEAR."""
+    out = []
+    for i in range(len(poly)):
+        a, b = poly[i], poly[(i + 1) % len(poly)]
+        if a[1] >= NEAR:
+            out.append(a)
+        if (a[1] >= NEAR) != (b[1] >= NEAR):
+            out.append(a + (NEAR - a[1]) / (b[1] - a[1]) * (b - a))
+    return np.array(out)
+
+
+@functools.cache
+def _leaf_pattern(height: int, width: int) -> np.ndarray:
+    """A fixed screen-space mottle that makes foliage faces look leafy."""
+    fine, _ = noise_tiles()
+    ys, xs = np.mgrid[:height, :width]
+    leaf = fine[ys & 255, xs & 255] + 0.6 * fine[(ys // 3) & 255, (xs // 3 + 7) & 255]
+    return np.clip(0.85 + 0.22 * leaf, 0.4, 1.4).astype(np.float32)
+
+
+@functools.cache
+def _sensor_noise(height: int, width: int) -> np.ndarray:
+    """Unit Gaussian noise, twice the image height; each frame reads a random window of it."""
+    rng = np.random.default_rng(12345)
+    return rng.standard_normal((2 * height, width), dtype=np.float32)
+
+
+def _textures(camera: Camera, raster: Raster, colour: np.ndarray) -> None:
+    """Modulate textured faces in place: window grids on façades, glass, leaves."""
+    F = len(raster.face_kind)
+    if F == 0:
+        return
+    shown = raster.face_pixels > 0
+    leaf_faces = shown & (raster.face_kind == FOLIAGE)
+    if leaf_faces.any():
+        # Only the rows that show foliage (crowns and hedges rarely reach the road).
+        boxes = raster.face_box[leaf_faces]
+        r0, r1 = int(boxes[:, 1].min()), int(boxes[:, 3].max()) + 1
+        face = raster.face[r0:r1]
+        leafy = (raster.face_kind[np.maximum(face, 0)] == FOLIAGE) & (face >= 0)
+        factor = np.where(leafy, _leaf_pattern(camera.height, camera.width)[r0:r1],
+                          np.float32(1))
+        colour[:, r0:r1] *= factor[None]
+    for f in np.flatnonzero(shown & ((raster.face_kind == FACADE) | (raster.face_kind == GLASS))):
+        x0, y0, x1, y1 = raster.face_box[f]
+        region = (slice(y0, y1 + 1), slice(x0, x1 + 1))
+        mine = raster.face[region] == f
+        y_top, y_bottom = raster.face_yrange[f]
+        rows = np.arange(y0, y1 + 1, dtype=np.float32)[:, None]
+        Y = (rows - camera.cy) / camera.fy / np.maximum(raster.inv_depth[region], 1e-6)
+        if raster.face_kind[f] == GLASS:
+            t = np.clip((Y - y_top) / max(y_bottom - y_top, 1e-3), 0, 1)
+            colour[(slice(None), *region)] *= np.where(mine, 1.5 - 0.9 * t, 1.0)[None]
+            continue
+        n, p0 = raster.face_normal[f], raster.face_point[f]
+        if abs(n[1]) > 0.1:  # roofs and tops have no windows
+            continue
+        # A vertical wall: the column alone fixes where along the wall a ray lands.
+        xr = (np.arange(x0, x1 + 1, dtype=np.float64) - camera.cx) / camera.fx
+        z = (n @ p0) / (n[0] * xr + n[2])
+        along = (xr * z - p0[0]) * n[2] - (z - p0[2]) * n[0]
+        fs = along / 3.0
+        fs -= np.floor(fs)
+        up = y_bottom - Y
+        ft = up / 3.2
+        ft -= np.floor(ft)
+        window = mine & ((fs > 0.28) & (fs < 0.72))[None, :] & (ft > 0.3) & (ft < 0.78) & (up > 2.5)
+        if not window.any():
+            continue
+        block = colour[(slice(None), *region)]
+        bright = block.mean(axis=0) * 2.2 * (0.6 + 0.4 * ft)
+        for c, tint in enumerate((0.25, 0.3, 0.36)):
+            np.copyto(block[c], (tint * bright).astype(np.float32), where=window)
+
+
+def _tone_curve(look: Look) -> np.ndarray:
+    """(4096,) uint8 lookup from linear light (0..1 in 4096 steps) to 8-bit pixel values."""
+    x = np.linspace(0.0, 1.0, 4096)
+    y = np.sqrt(x) * 255 * look.contrast + 127.5 * (1 - look.contrast)  # gamma 1/2 ~ sRGB
+    return np.clip(y + 0.5, 0, 255).astype(np.uint8)
+
+
+def _sensor(image: np.ndarray, look: Look, rng: np.random.Generator) -> np.ndarray:
+    """Exposure, white balance, noise, gamma/contrast and lens blur: (3, H, W) -> uint8 HWC.
+
+    Noise is added in linear light before the tone curve, so it shows most in the shadows,
+    as on a real sensor; the tone curve is a lookup table, the blur a sub-pixel PIL box blur.
+    """
+    from PIL import Image, ImageFilter
+
+    H, W = image.shape[1:]
+    off = int(rng.integers(H))
+    noise = _sensor_noise(H, W)[off:off + H] * np.float32(look.noise_sigma / 255 * 4095 * 0.35)
+    lut = _tone_curve(look)
+    out = np.empty((H, W, 3), np.uint8)
+    idx = np.empty((H, W), np.float32)
+    for c in range(3):
+        np.multiply(image[c], np.float32(look.exposure * look.white_balance[c] * 4095), out=idx)
+        idx += noise
+        np.clip(idx, 0, 4095, out=idx)
+        out[..., c] = lut[idx.astype(np.int32)]
+    if look.blur > 0:
+        out = np.asarray(Image.fromarray(out).filter(ImageFilter.BoxBlur(look.blur)))
+    return out
+
+
+def render_frame(camera: Camera, pose: CameraPose, road: Road, s_cam: float, look: Look,
+                 layers: list[Layer], casters: list[np.ndarray], rng: np.random.Generator,
+                 crosswalks: tuple[float, ...] = (), image: bool = True) -> Frame:
+    """Render the scene seen from ``pose`` (meshes and casters already in camera coords).
+
+    With ``image=False`` only the z-buffer pass runs (what labels need), no shading.
+    """
+    sun_cam = look.sun_in_camera(pose.yaw)
+    if not image:
+        return Frame(None, rasterize(camera, layers, _shader(look, sun_cam)))
+    background, depth_row = ground_and_sky(camera, pose, road, s_cam, look, crosswalks)
+    ground_rows = np.isfinite(depth_row)
+    lit = look.ambient + look.sun * max(0.0, -float(sun_cam[1]))
+    shadow = _shadow_mask(camera, sun_cam, casters)
+    in_shadow = look.ambient + look.sun * max(0.0, -float(sun_cam[1])) * (
+        1 - look.shadow_strength)
+    g = ground_rows
+    fog_row = _fog(look, depth_row[g])[:, None]
+    for c in range(3):
+        lit_c = np.where(shadow[g], np.float32(in_shadow[c]), np.float32(lit[c]))
+        background[c, g] = look.haze[c] + fog_row * (background[c, g] * lit_c - look.haze[c])
+    raster = rasterize(camera, layers, _shader(look, sun_cam))
+    drawn = raster.face >= 0
+    colour = background
+    if len(raster.face_colour):
+        face = np.maximum(raster.face, 0)
+        for c in range(3):
+            np.copyto(colour[c], raster.face_colour[face, c], where=drawn)
+    _textures(camera, raster, colour)
+    return Frame(_sensor(colour, look, rng), raster)

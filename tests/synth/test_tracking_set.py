@@ -1,0 +1,90 @@
+"""Tracking sequences: consistent identities, readable files, TrackEval scores labels as 100."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from roadsight.formats.kitti_tracking import (
+    KittiTrackingRoot,
+    TrackingLabels,
+    read_seqmap,
+    read_tracking_labels,
+    write_tracking_results,
+)
+from roadsight.synth.camera import Camera
+from roadsight.synth.tracking_set import tracking_sequence, truncation_level, write_tracking_set
+
+SMALL = Camera.kitti(621, 188)  # half resolution keeps the test quick
+
+
+@pytest.fixture(scope="module")
+def tracking_root(tmp_path_factory):
+    out = tmp_path_factory.mktemp("tracking")
+    split = write_tracking_set(out, sequences=2, frames=25, seed=5, camera=SMALL)
+    return out, split
+
+
+def test_layout_seqmaps_and_labels_read_back(tracking_root):
+    out, split = tracking_root
+    root = KittiTrackingRoot(out)
+    assert root.sequences() == ["0000", "0001"]
+    assert split == {"training_minus_val": ["0000"], "val": ["0001"]}
+    for name, seqs in split.items():
+        entries = read_seqmap(root.seqmap_path(name))
+        assert [e.name for e in entries] == seqs and all(e.end == 25 for e in entries)
+    for seq in root.sequences():
+        assert root.frame_count(seq) == 25
+        labels = read_tracking_labels(root.label_path(seq), n_frames=25)
+        assert len(labels) > 0
+        assert set(labels.type[labels.track_id < 0]) <= {"DontCare"}
+        assert "Person_sitting" not in set(labels.type)
+
+
+def test_track_ids_keep_their_class_and_move_smoothly(tracking_root):
+    out, _ = tracking_root
+    labels = read_tracking_labels(KittiTrackingRoot(out).label_path("0000"))
+    tracked = labels.track_id >= 0
+    multi_frame = 0
+    for tid in np.unique(labels.track_id[tracked]):
+        rows = labels.select(labels.track_id == tid)
+        assert len(set(rows.type)) == 1
+        if len(rows) >= 2:
+            multi_frame += 1
+            steps = np.diff(rows.location[:, [0, 2]], axis=0)
+            gaps = np.diff(rows.frame)
+            # At most ~20 m/s relative speed: a track never jumps across the street.
+            assert (np.linalg.norm(steps, axis=1) <= 2.5 * gaps + 0.05).all()
+    assert multi_frame >= 3
+
+
+def test_objects_enter_and_leave_the_view():
+    camera = Camera.kitti(414, 125)
+    seen: dict[int, list[int]] = {}
+    for t, _, rows in tracking_sequence(6, 0, 60, camera):
+        for row in rows:
+            if row[1] >= 0:
+                seen.setdefault(row[1], []).append(t)
+    assert any(frames[0] > 0 for frames in seen.values())  # someone enters later
+    assert any(frames[-1] < 59 for frames in seen.values())  # someone leaves before the end
+
+
+def test_truncation_levels_of_the_tracking_benchmark():
+    assert [truncation_level(v) for v in (0.0, 0.01, 0.5, 0.51, 1.0)] == [0, 1, 1, 2, 2]
+
+
+def test_trackeval_scores_labels_as_tracks_perfect(tracking_root, tmp_path):
+    from roadsight.metrics.tracking import evaluate_kitti_tracking
+
+    out, _ = tracking_root
+    root = KittiTrackingRoot(out)
+    for seq in root.sequences():
+        gt = read_tracking_labels(root.label_path(seq))
+        keep = gt.select(gt.track_id >= 0)
+        tracks = TrackingLabels(keep.frame, keep.track_id, keep.type, keep.truncated,
+                                keep.occluded, keep.alpha, keep.bbox, keep.dimensions,
+                                keep.location, keep.rotation_y, np.ones(len(keep)))
+        write_tracking_results(tmp_path / f"{seq}.txt", tracks)
+    result = evaluate_kitti_tracking(out, tmp_path, root.seqmap_path("training_minus_val"),
+                                     classes=("car",))
+    assert result.classes["car"]["HOTA"] == pytest.approx(100.0)
