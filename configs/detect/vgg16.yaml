@@ -1,0 +1,5 @@
+# Table 3.1 / 3.2: VGG16, one prediction map {conv5_3} (stride 16).
+# Everything not set here is the document's recipe (roadsight.detect.config defaults):
+# 1248x384 input, SqueezeDet's 9 anchors, SGD lr 0.01 halved every 10k steps, batch 20, 50k steps.
+model:
+  backbone: {name: vgg16, taps: [conv5_3], weights: imagenet}

@@ -1,0 +1,248 @@
+"""``roadsight detect``: anchors, train, val, predict, export (chapter 3's detector)."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import click
+
+from roadsight.core.errors import RoadsightError
+
+CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
+PRESET_HELP = ("Preset name from configs/detect (e.g. squeezenet-v1, vgg16-3tap) or a YAML "
+               "path.")
+
+
+@click.group(context_settings=CONTEXT)
+def group() -> None:
+    """Still-image detector (the document's chapter 3): backbone taps, k-means anchors, SSD-style
+    head; train, evaluate with the official KITTI protocol, predict and export to ONNX."""
+
+
+def _size(text: str) -> tuple[int, int]:
+    try:
+        w, h = (int(v) for v in text.lower().split("x"))
+    except ValueError:
+        raise RoadsightError(f"--input-size {text!r}: expected WIDTHxHEIGHT, e.g. 1248x384") \
+            from None
+    return w, h
+
+
+@group.command(context_settings=CONTEXT)
+@click.option("--data", required=True, type=click.Path(file_okay=False),
+              help="KITTI object root (DIR/training/label_2 or DIR/label_2).")
+@click.option("--k", default=9, show_default=True, help="Number of anchor shapes.")
+@click.option("--distance", type=click.Choice(["iou", "euclidean"]), default="iou",
+              show_default=True, help="k-means distance: 1 - IoU (YOLOv2) or Euclidean on (w, h).")
+@click.option("--config", "preset", default="squeezenet-v1", show_default=True,
+              help=PRESET_HELP + " Gives the classes and the input size.")
+@click.option("--split", default="train", show_default=True,
+              help="ImageSets split to use ('all' for every frame; 'all' is used if missing).")
+@click.option("--save", type=click.Path(dir_okay=False), default=None,
+              help="Write the preset with these anchors to this YAML file.")
+@click.option("--seed", default=0, show_default=True, help="Seed of the k-means++ start.")
+def anchors(data: str, k: int, distance: str, preset: str, split: str, save: str | None,
+            seed: int) -> None:
+    """k-means anchor shapes (w, h in network-input pixels) from the ground-truth boxes."""
+    from roadsight.core.config import save_config
+    from roadsight.datasets.detection import DetectionFrames
+    from roadsight.detect.anchors import anchors_kmeans, mean_best_iou
+    from roadsight.detect.config import load_detect_config
+    from roadsight.detect.train import label_sizes
+    from roadsight.formats.kitti_object import KittiObjectRoot
+
+    config = load_detect_config(preset)
+    chosen = split if KittiObjectRoot(data).split_path(split).exists() else "all"
+    frames = DetectionFrames(data, config.model.classes, config.model.input_size, split=chosen)
+    sizes = label_sizes(frames)
+    if len(sizes) < k:
+        raise RoadsightError(f"{data}: {len(sizes)} boxes of {config.model.classes}; "
+                             f"k-means needs at least {k}")
+    shapes = anchors_kmeans(sizes, k, distance, seed)
+    w, h = config.model.input_size
+    click.echo(f"# {k} anchors from {len(sizes)} boxes in {len(frames)} frames ({chosen}), "
+               f"input {w}x{h}, distance {distance}; mean best IoU "
+               f"{mean_best_iou(sizes, shapes):.3f}")
+    click.echo("anchors: [" + ", ".join(f"[{a:.1f}, {b:.1f}]" for a, b in shapes) + "]")
+    if save:
+        model = dataclasses.replace(config.model, anchors=[[round(float(a), 1), round(float(b), 1)]
+                                                           for a, b in shapes])
+        save_config(dataclasses.replace(config, model=model), save)
+        click.echo(f"wrote {save}")
+
+
+@group.command(context_settings=CONTEXT)
+@click.option("--config", "preset", default="squeezenet-v1", show_default=True,
+              help=PRESET_HELP)
+@click.option("--data", required=True, type=click.Path(file_okay=False),
+              help="KITTI object root; trains on ImageSets/train.txt, validates on val.txt "
+                   "(every frame for a missing split).")
+@click.option("--steps", type=int, default=None, help="Optimizer steps (preset: 50000).")
+@click.option("--batch-size", type=int, default=None, help="Images per step (preset: 20).")
+@click.option("--lr", type=float, default=None, help="Base learning rate (preset: 0.01).")
+@click.option("--weights", default=None,
+              help="Backbone start: imagenet (torchvision weights API), none, or a state-dict "
+                   "PATH. Default: the preset's (imagenet).")
+@click.option("--device", default="auto", show_default=True, help="cpu, cuda, cuda:1 or auto.")
+@click.option("--name", default=None, help="Run name: the run goes to runs/detect/NAME "
+                                           "(default: the preset's name).")
+@click.option("--out", "run_dir", default=None, type=click.Path(file_okay=False),
+              help="Run folder (overrides --name).")
+@click.option("--resume", is_flag=True, help="Continue the run in the run folder exactly.")
+@click.option("--seed", type=int, default=None, help="Seed of data order, augmentation, init.")
+@click.argument("overrides", nargs=-1)
+def train(preset: str, data: str, steps: int | None, batch_size: int | None, lr: float | None,
+          weights: str | None, device: str, name: str | None, run_dir: str | None,
+          resume: bool, seed: int | None, overrides: tuple[str, ...]) -> None:
+    """Train a detector; OVERRIDES are key=value config edits (e.g. model.input_size=[624,192]
+    optim.warmup_steps=200 model.anchors=null)."""
+    from roadsight.core.config import apply_overrides, load_config
+    from roadsight.core.device import resolve_device
+    from roadsight.detect.config import DetectConfig, load_detect_config, preset_path
+    from roadsight.detect.train import train as run_training
+
+    folder = Path(run_dir) if run_dir else Path("runs/detect") / (name or preset_path(preset).stem)
+    saved = folder / "config.yaml"
+    config = (load_config(DetectConfig, saved) if resume and saved.exists()
+              else load_detect_config(preset))
+    config = apply_overrides(config, list(overrides))
+    if steps is not None:
+        config = dataclasses.replace(config, loop=dataclasses.replace(config.loop, steps=steps))
+    optim = config.optim
+    optim = dataclasses.replace(optim, batch_size=batch_size or optim.batch_size,
+                                lr=lr if lr is not None else optim.lr)
+    config = dataclasses.replace(config, optim=optim,
+                                 seed=seed if seed is not None else config.seed)
+    if weights is not None:
+        backbone = dataclasses.replace(config.model.backbone,
+                                       weights=None if weights == "none" else weights)
+        config = dataclasses.replace(config, model=dataclasses.replace(config.model,
+                                                                       backbone=backbone))
+    from roadsight.formats.kitti_object import KittiObjectRoot
+
+    kitti = KittiObjectRoot(data)
+    for split in (config.data.train_split, config.data.val_split):
+        if not kitti.split_path(split).exists():
+            click.echo(f"note: {kitti.split_path(split)} not found: using every frame for "
+                       f"{split}", err=True)
+    result, _ = run_training(config, data, folder, resume=resume,
+                             device=str(resolve_device(device)))
+    click.echo(f"run: {folder}  step {result.step}  last: {result.last_path}"
+               + (f"  best: {result.best_path}" if result.best_path else ""))
+    for key, value in result.last_metrics.items():
+        click.echo(f"  {key}: {value:.2f}")
+
+
+@group.command(context_settings=CONTEXT)
+@click.option("--model", "model_path", required=True, type=click.Path(dir_okay=False),
+              help="Checkpoint (.pt) or ONNX export (.onnx).")
+@click.option("--data", required=True, type=click.Path(file_okay=False),
+              help="KITTI object root with labels.")
+@click.option("--split", default="val", show_default=True,
+              help="ImageSets split ('all' for every frame; 'all' is used if missing).")
+@click.option("--limit", default=0, show_default=True, help="Only the first N frames (0: all).")
+@click.option("--out", default=None, type=click.Path(file_okay=False),
+              help="Also write the KITTI result files to OUT/data/ and the error gallery "
+                   "(false positives, misses, poor localization, confusions) to OUT/gallery/.")
+@click.option("--device", default="cpu", show_default=True, help="cpu, cuda or auto.")
+def val(model_path: str, data: str, split: str, limit: int, out: str | None,
+        device: str) -> None:
+    """Official KITTI 2D evaluation (AP|R40, AP|R11) of a model, with speed and model size."""
+    from roadsight.core.device import resolve_device
+    from roadsight.datasets.detection import DetectionFrames
+    from roadsight.detect.evaluate import Timing, evaluate_predictor
+    from roadsight.detect.predictor import TorchPredictor, load_predictor
+    from roadsight.detect.profile import gflops, parameter_count, size_mb
+    from roadsight.formats.kitti_object import KittiObjectRoot, write_results
+
+    predictor = load_predictor(model_path, str(resolve_device(device)))
+    chosen = split if KittiObjectRoot(data).split_path(split).exists() else "all"
+    w, h = predictor.input_size[1], predictor.input_size[0]
+    frames = DetectionFrames(data, predictor.classes, [w, h], split=chosen)
+    timing = Timing()
+    result, rows = evaluate_predictor(predictor, frames, limit, progress=True, timing=timing)
+    click.echo(f"{len(rows)} frames of {data} ({chosen}), model {model_path}, input {w}x{h}")
+    click.echo(result.table())
+    if out:
+        from roadsight.detect.gallery import write_gallery
+
+        for i, labels in enumerate(rows):
+            write_results(Path(out) / "data" / f"{frames.frame_ids[i]}.txt", labels)
+        thresholds = {name: cells["moderate"].score_threshold or 0.5
+                      for name, cells in result.classes.items()}
+        counts = write_gallery(Path(out) / "gallery", [frames.labels(i) for i in
+                                                       range(len(rows))], rows, frames.image,
+                               thresholds)
+        for name, kinds in counts.items():
+            click.echo(f"errors {name} (score >= {thresholds[name]:.2f}): "
+                       + ", ".join(f"{kind} {n}" for kind, n in kinds.items()))
+        click.echo(f"wrote {out}/data and {out}/gallery")
+    speed = timing.summary()
+    click.echo(f"speed: load {speed['load_ms']:.1f} ms, detect {speed['predict_ms']:.1f} ms "
+               f"(resize + network + NMS) = {speed['fps']:.1f} FPS")
+    if isinstance(predictor, TorchPredictor):
+        model = predictor.model
+        click.echo(f"model: {parameter_count(model) / 1e6:.2f} M parameters, "
+                   f"{gflops(model):.1f} GFLOPs, {size_mb(model):.1f} MB")
+
+
+@group.command(context_settings=CONTEXT)
+@click.option("--model", "model_path", required=True, type=click.Path(dir_okay=False),
+              help="Checkpoint (.pt) or ONNX export (.onnx).")
+@click.argument("source", type=click.Path())
+@click.option("--out", default="runs/detect/predict", show_default=True,
+              type=click.Path(file_okay=False),
+              help="Writes OUT/data/*.txt (KITTI results) and OUT/images/*.png (drawn).")
+@click.option("--draw-score", default=0.3, show_default=True,
+              help="Draw only boxes at or above this score (all are written to data/).")
+@click.option("--device", default="cpu", show_default=True, help="cpu, cuda or auto.")
+def predict(model_path: str, source: str, out: str, draw_score: float, device: str) -> None:
+    """Detect objects in SOURCE: an image, a folder of images or a KITTI root."""
+    from roadsight.core.device import resolve_device
+    from roadsight.detect.predict import predict_source
+    from roadsight.detect.predictor import load_predictor
+
+    predictor = load_predictor(model_path, str(resolve_device(device)))
+    count = boxes = 0
+    for _, detection in predict_source(predictor, source, out, draw_score):
+        count += 1
+        boxes += int((detection["scores"] >= draw_score).sum())
+    click.echo(f"{count} images, {boxes} boxes with score >= {draw_score}; wrote {out}/data "
+               f"and {out}/images")
+
+
+@group.command(context_settings=CONTEXT)
+@click.option("--model", "model_path", required=True, type=click.Path(dir_okay=False),
+              help="Checkpoint (.pt) to export.")
+@click.option("--format", "fmt", type=click.Choice(["onnx"]), default="onnx", show_default=True,
+              help="Export format.")
+@click.option("--out", required=True, type=click.Path(dir_okay=False), help="Output file.")
+@click.option("--opset", default=17, show_default=True, help="ONNX opset version.")
+@click.option("--int8", is_flag=True, help="Also quantize to static INT8 (needs --calib); "
+                                          "writes OUT with .int8.onnx.")
+@click.option("--calib", type=click.Path(file_okay=False), default=None,
+              help="KITTI root or image folder whose frames calibrate the INT8 ranges.")
+@click.option("--calib-frames", default=16, show_default=True,
+              help="Number of calibration frames.")
+def export(model_path: str, fmt: str, out: str, opset: int, int8: bool, calib: str | None,
+           calib_frames: int) -> None:
+    """Export to ONNX: input B×3×H×W float in [0, 1] at the trained size (dynamic batch);
+    decoding in the graph, NMS outside (roadsight runs it; see detect/export.py)."""
+    from roadsight.core.checkpoint import load_checkpoint, load_model
+    from roadsight.core.config import config_to_dict
+    from roadsight.detect.export import export_onnx, quantize_int8
+    from roadsight.detect.model import model_config_of
+    from roadsight.detect.predict import image_sources, read_any_image
+
+    if int8 and not calib:
+        raise RoadsightError("--int8 needs --calib DATA_DIR (frames to calibrate on)")
+    model = load_model(model_path, task="detect")
+    config = config_to_dict(model_config_of(load_checkpoint(model_path, "detect")["config"]))
+    path = export_onnx(model, config, out, opset)
+    click.echo(f"wrote {path} ({fmt}, opset {opset})")
+    if int8:
+        frames = [read_any_image(p) for p in image_sources(calib)[:calib_frames]]
+        target = Path(out).with_suffix(".int8.onnx")
+        quantize_int8(path, target, frames, model.input_size)
+        click.echo(f"wrote {target} (static INT8, {len(frames)} calibration frames)")

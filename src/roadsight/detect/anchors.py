@@ -1,0 +1,119 @@
+"""Anchor shapes (k-means over ground-truth sizes) and the anchor grid on each feature map.
+
+Anchor shapes are (w, h) in network-input pixels. With several prediction maps at different
+strides, the shapes are shared out by scale: the finest stride takes the smallest shapes
+(SSD's rule, with the document's k-means shapes instead of SSD's hand-set scales).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+from torch import Tensor, nn
+
+# SqueezeDet's 9 KITTI anchors (w, h) for a 1248×384 input (kitti-object-eval.md).
+SQUEEZEDET_ANCHORS = [[36, 37], [366, 174], [115, 59], [162, 87], [38, 90], [258, 173],
+                      [224, 108], [78, 170], [72, 43]]
+
+
+def iou_wh(wh: np.ndarray, centroids: np.ndarray) -> np.ndarray:
+    """IoU of boxes and centroids placed on a common centre: ``(N, 2), (K, 2) -> (N, K)``."""
+    inter = (np.minimum(wh[:, None, 0], centroids[None, :, 0])
+             * np.minimum(wh[:, None, 1], centroids[None, :, 1]))
+    union = (wh[:, 0] * wh[:, 1])[:, None] + (centroids[:, 0] * centroids[:, 1])[None] - inter
+    return inter / union
+
+
+def _distance(wh: np.ndarray, centroids: np.ndarray, metric: str) -> np.ndarray:
+    if metric == "iou":
+        # YOLOv2's distance: 1 - IoU, so a big box is not "far" just for being big.
+        return 1.0 - iou_wh(wh, centroids)
+    if metric == "euclidean":
+        return np.linalg.norm(wh[:, None, :] - centroids[None, :, :], axis=2)
+    raise ValueError(f"unknown k-means distance {metric!r} (iou or euclidean)")
+
+
+def anchors_kmeans(wh: np.ndarray, k: int, metric: str = "iou", seed: int = 0,
+                   iterations: int = 300) -> np.ndarray:
+    """k-means (k-means++ seeding, Lloyd updates) of box sizes ``(N, 2)``; ``(k, 2)`` by area."""
+    wh = np.asarray(wh, dtype=np.float64)
+    if len(wh) < k:
+        raise ValueError(f"k-means needs at least k={k} boxes, got {len(wh)}")
+    rng = np.random.default_rng(seed)
+    centroids = wh[[rng.integers(len(wh))]]
+    while len(centroids) < k:
+        nearest = _distance(wh, centroids, metric).min(axis=1) ** 2
+        if nearest.sum() == 0:
+            centroids = np.vstack([centroids, wh[rng.integers(len(wh))]])
+            continue
+        centroids = np.vstack([centroids, wh[rng.choice(len(wh), p=nearest / nearest.sum())]])
+    assign = np.full(len(wh), -1)
+    for _ in range(iterations):
+        dist = _distance(wh, centroids, metric)
+        new = dist.argmin(axis=1)
+        if np.array_equal(new, assign):
+            break
+        assign = new
+        for j in range(k):
+            members = wh[assign == j]
+            # An emptied cluster restarts at the worst-served box instead of dying.
+            centroids[j] = members.mean(axis=0) if len(members) else wh[dist.min(axis=1).argmax()]
+    return centroids[np.argsort(centroids[:, 0] * centroids[:, 1])]
+
+
+def mean_best_iou(wh: np.ndarray, anchors: np.ndarray) -> float:
+    """Average over boxes of the best anchor IoU: how well the shapes cover the data."""
+    return float(iou_wh(np.asarray(wh, np.float64), np.asarray(anchors, np.float64))
+                 .max(axis=1).mean())
+
+
+def split_anchors_by_scale(anchors: list[list[float]], strides: list[int]) -> list[np.ndarray]:
+    """Share anchor shapes among prediction maps: smallest shapes to the finest stride.
+
+    ``strides`` are the maps' strides (one per map, any order); the result follows that order.
+    """
+    shapes = np.asarray(anchors, dtype=np.float64).reshape(-1, 2)
+    if len(shapes) < len(strides):
+        raise ValueError(f"{len(shapes)} anchors cannot be shared by {len(strides)} maps")
+    by_size = shapes[np.argsort(np.sqrt(shapes[:, 0] * shapes[:, 1]), kind="stable")]
+    order = np.argsort(strides, kind="stable")
+    groups = np.array_split(by_size, len(strides))
+    result: list[np.ndarray] = [np.empty((0, 2))] * len(strides)
+    for rank, index in enumerate(order):
+        result[index] = groups[rank]
+    return result
+
+
+class AnchorGrid(nn.Module):
+    """Anchor boxes for every cell of every prediction map, in the head's output order.
+
+    ``shapes[g]`` is a ``(K_g, 2)`` tensor of (w, h). For a map of ``h×w`` cells on an image of
+    ``H×W`` pixels, cell (i, j) has centre ``((j + 0.5)·W/w, (i + 0.5)·H/h)``; the boxes are
+    ordered (row, column, anchor), matching the head's ``(N, K·D, h, w) -> (N, h·w·K, D)``.
+    """
+
+    def __init__(self, shapes: list[np.ndarray]) -> None:
+        super().__init__()
+        self.num_groups = len(shapes)
+        for g, s in enumerate(shapes):
+            self.register_buffer(f"shapes{g}", torch.as_tensor(s, dtype=torch.float32),
+                                 persistent=False)
+
+    def anchors_per_cell(self) -> list[int]:
+        return [getattr(self, f"shapes{g}").shape[0] for g in range(self.num_groups)]
+
+    def forward(self, feature_sizes: list[tuple[int, int]], image_size: tuple[int, int]) -> Tensor:
+        """``[(h, w) per map], (H, W) -> (A, 4)`` boxes x1 y1 x2 y2 in input pixels."""
+        image_h, image_w = image_size
+        out = []
+        for g, (h, w) in enumerate(feature_sizes):
+            shapes = getattr(self, f"shapes{g}")
+            device = shapes.device
+            cy = (torch.arange(h, device=device, dtype=torch.float32) + 0.5) * (image_h / h)
+            cx = (torch.arange(w, device=device, dtype=torch.float32) + 0.5) * (image_w / w)
+            yy, xx = torch.meshgrid(cy, cx, indexing="ij")
+            centres = torch.stack([xx, yy], dim=-1).reshape(h * w, 1, 2)  # (hw, 1, 2)
+            half = shapes.reshape(1, -1, 2) / 2  # (1, K, 2)
+            boxes = torch.cat([centres - half, centres + half], dim=-1)  # (hw, K, 4)
+            out.append(boxes.reshape(-1, 4))
+        return torch.cat(out)

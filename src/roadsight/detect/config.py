@@ -1,0 +1,112 @@
+"""Detector and training configuration: small dataclasses whose defaults are the document's.
+
+The document's recipe (ch. 3): ImageNet backbone, SGD momentum 0.9, batch 20, lr 0.01 halved
+every 10k steps, 50k steps; SqueezeDet's 1248×384 input, 9 k-means anchors, top-64 boxes and
+per-class NMS at IoU 0.4. Presets in ``configs/detect/*.yaml`` only state what differs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from roadsight.core.config import load_config
+from roadsight.core.errors import ConfigError
+from roadsight.core.trainer import LoopConfig
+from roadsight.datasets.transforms import AugmentConfig
+from roadsight.detect.anchors import SQUEEZEDET_ANCHORS
+from roadsight.detect.loss import DetectionLoss
+from roadsight.detect.matcher import Matcher
+from roadsight.detect.postprocess import Postprocess
+
+PRESET_DIR = Path(__file__).resolve().parents[3] / "configs" / "detect"
+
+
+@dataclass
+class BackboneConfig:
+    """Which trunk, which taps, which starting weights (see ``detect.backbones``)."""
+
+    name: str = "squeezenet_v1"
+    taps: list[str] = field(default_factory=lambda: ["fire11"])
+    weights: str | None = "imagenet"
+    batch_norm: bool = False
+    wide: bool = False
+
+
+@dataclass
+class ModelConfig:
+    """Everything ``build_from_config`` needs to rebuild the network.
+
+    ``input_size`` is (width, height) of the network input; ``anchors`` are (w, h) in those
+    pixels, or None to run k-means (``anchors_k`` shapes) on the training labels at train time.
+    ``coder_weights`` scale eq. 3.1's offsets (1, 1, 1, 1 is eq. 3.1 verbatim).
+    """
+
+    backbone: BackboneConfig = field(default_factory=BackboneConfig)
+    classes: list[str] = field(default_factory=lambda: ["Car", "Pedestrian", "Cyclist"])
+    input_size: list[int] = field(default_factory=lambda: [1248, 384])
+    anchors: list[list[float]] | None = field(
+        default_factory=lambda: [list(map(float, a)) for a in SQUEEZEDET_ANCHORS])
+    anchors_k: int = 9
+    head_dropout: float = 0.0
+    coder_weights: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0, 1.0])
+    matcher: Matcher = field(default_factory=Matcher)
+    loss: DetectionLoss = field(default_factory=DetectionLoss)
+    postprocess: Postprocess = field(default_factory=Postprocess)
+
+
+@dataclass
+class DataConfig:
+    """Which frames to train and validate on, and what counts as a trainable box."""
+
+    train_split: str = "train"
+    val_split: str = "val"
+    val_max_frames: int = 0  # 0: every validation frame in periodic evaluation
+    min_height: float = 0.0  # ground truth lower than this (px, network input) is ignored
+    cache_mb: int = 2048
+    augment: AugmentConfig = field(default_factory=AugmentConfig)
+
+
+@dataclass
+class OptimConfig:
+    """SGD with momentum, lr multiplied by ``lr_gamma`` every ``lr_step`` steps."""
+
+    lr: float = 0.01
+    momentum: float = 0.9
+    weight_decay: float = 1e-4
+    batch_size: int = 20
+    lr_step: int = 10000
+    lr_gamma: float = 0.5
+    warmup_steps: int = 0
+
+
+@dataclass
+class DetectConfig:
+    """A full training run: model, data, optimizer, loop; saved with every checkpoint."""
+
+    model: ModelConfig = field(default_factory=ModelConfig)
+    data: DataConfig = field(default_factory=DataConfig)
+    optim: OptimConfig = field(default_factory=OptimConfig)
+    loop: LoopConfig = field(default_factory=lambda: LoopConfig(
+        steps=50000, log_every=10, checkpoint_every=1000, eval_every=5000))
+    seed: int = 0
+
+
+def preset_path(name: str | Path) -> Path:
+    """``squeezenet-v1`` -> ``configs/detect/squeezenet-v1.yaml``; a path is taken as is."""
+    path = Path(name)
+    if path.suffix in (".yaml", ".yml") or path.exists():
+        if not path.exists():
+            raise ConfigError(f"{path}: config file not found")
+        return path
+    for folder in (Path.cwd() / "configs" / "detect", PRESET_DIR):
+        candidate = folder / f"{name}.yaml"
+        if candidate.exists():
+            return candidate
+    known = sorted(p.stem for p in PRESET_DIR.glob("*.yaml"))
+    raise ConfigError(f"no detector preset {name!r}; presets: {', '.join(known)}")
+
+
+def load_detect_config(name: str | Path) -> DetectConfig:
+    """Load a preset by name or a YAML path into a :class:`DetectConfig`."""
+    return load_config(DetectConfig, preset_path(name))

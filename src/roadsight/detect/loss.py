@@ -1,0 +1,93 @@
+"""Detection loss: eq. 3.2–3.6 plus the background term the document leaves out.
+
+As written (eq. 3.2–3.6) the loss only sees matched anchors: class cross-entropy (eq. 3.3) and
+smooth-L1 on the box offsets (eq. 3.4, targets eq. 3.5), both divided by the number of matched
+anchors. Without a background term every anchor learns to fire, so we add one, as a choice:
+
+- ``"ssd"`` (default): column 0 of the scores is a background class of the softmax; the
+  background term is its cross-entropy over the hardest negatives, at most
+  ``negatives_per_positive`` (3) per positive (SSD's hard-negative mining).
+- ``"squeezedet"``: column 0 is an objectness logit; its sigmoid regresses to the IoU of the
+  predicted box with its ground truth on positives (weight ``objectness_positive``, 75) and
+  to 0 on negatives (weight ``objectness_negative``, 100, averaged over negatives).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Literal
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+from torchvision.models.detection._utils import BoxCoder
+from torchvision.ops import box_iou
+
+from roadsight.detect.matcher import NEGATIVE
+
+
+@dataclass
+class DetectionLoss:
+    """Loss terms for one batch; each term is returned (and logged) separately."""
+
+    background: Literal["ssd", "squeezedet"] = "ssd"
+    negatives_per_positive: float = 3.0
+    min_negatives: int = 16
+    box_weight: float = 1.0
+    objectness_positive: float = 75.0
+    objectness_negative: float = 100.0
+
+    def __call__(self, deltas: Tensor, logits: Tensor, anchors: Tensor, matches: Tensor,
+                 targets: list[dict[str, Tensor]], coder: BoxCoder) -> dict[str, Tensor]:
+        """``deltas (N, A, 4), logits (N, A, 1+C), anchors (A, 4), matches (N, A)``."""
+        positive = matches >= 0
+        n_matched = positive.sum().clamp(min=1).to(deltas.dtype)
+        gt_boxes = torch.zeros_like(deltas)
+        labels = torch.zeros(matches.shape, dtype=torch.int64, device=deltas.device)
+        for i, target in enumerate(targets):
+            idx = matches[i][positive[i]]
+            gt_boxes[i][positive[i]] = target["boxes"][idx].to(deltas.dtype)
+            labels[i][positive[i]] = target["labels"][idx]
+        anchors_pos = anchors.expand_as(deltas)[positive]
+        box_targets = coder.encode_single(gt_boxes[positive], anchors_pos)  # eq. 3.5
+        loss_box = F.smooth_l1_loss(deltas[positive], box_targets, beta=1 / 9,
+                                    reduction="sum") / n_matched  # eq. 3.4
+        if self.background == "ssd":
+            terms = self._ssd(logits, labels, positive, matches == NEGATIVE, n_matched)
+        elif self.background == "squeezedet":
+            with torch.no_grad():
+                pred = coder.decode_single(deltas[positive].detach(), anchors_pos)
+                iou = box_iou(pred, gt_boxes[positive]).diagonal() if len(pred) else pred[:, 0]
+            terms = self._squeezedet(logits, labels, positive, matches == NEGATIVE, n_matched,
+                                     iou)
+        else:
+            raise ValueError(f"unknown background model {self.background!r}")
+        terms["loss_box"] = loss_box
+        terms["loss"] = sum(v for k, v in terms.items() if k != "loss_box") \
+            + self.box_weight * loss_box  # eq. 3.2 (+ background)
+        return terms
+
+    def _ssd(self, logits: Tensor, labels: Tensor, positive: Tensor, negative: Tensor,
+             n_matched: Tensor) -> dict[str, Tensor]:
+        ce = F.cross_entropy(logits.flatten(0, 1), labels.flatten(),
+                             reduction="none").view(labels.shape)  # (N, A)
+        loss_cls = ce[positive].sum() / n_matched  # eq. 3.3
+        # Hard negatives: per image, the negatives the model is most wrong about.
+        mined = torch.where(negative, ce.detach(), torch.full_like(ce, -1.0))
+        rank = mined.argsort(dim=1, descending=True).argsort(dim=1)  # (N, A) 0 = hardest
+        quota = (positive.sum(dim=1) * self.negatives_per_positive).long()
+        quota = quota.clamp(min=self.min_negatives)
+        hard = negative & (rank < quota[:, None])
+        loss_bg = ce[hard].sum() / n_matched
+        return {"loss_cls": loss_cls, "loss_bg": loss_bg}
+
+    def _squeezedet(self, logits: Tensor, labels: Tensor, positive: Tensor, negative: Tensor,
+                    n_matched: Tensor, iou: Tensor) -> dict[str, Tensor]:
+        objectness = torch.sigmoid(logits[..., 0])
+        loss_cls = F.cross_entropy(logits[..., 1:][positive], labels[positive] - 1,
+                                   reduction="sum") / n_matched
+        loss_obj = self.objectness_positive * ((objectness[positive] - iou) ** 2).sum() \
+            / n_matched
+        n_negative = negative.sum().clamp(min=1)
+        loss_bg = self.objectness_negative * (objectness[negative] ** 2).sum() / n_negative
+        return {"loss_cls": loss_cls, "loss_obj": loss_obj, "loss_bg": loss_bg}

@@ -1,0 +1,150 @@
+"""The one-stage detector of chapter 3, assembled from swappable parts (torchvision SSD style).
+
+``Detector(backbone, anchors, head, coder, matcher, loss, postprocess)``; ``build_detector``
+makes one from a :class:`ModelConfig` and ``build_from_config`` from a checkpoint's config dict
+(``roadsight.load``).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import torch
+import torch.nn.functional as F
+from torch import Tensor, nn
+from torchvision.models.detection._utils import BoxCoder
+
+from roadsight.core.config import config_from_dict
+from roadsight.detect.anchors import AnchorGrid, split_anchors_by_scale
+from roadsight.detect.backbones import Backbone, build_backbone
+from roadsight.detect.config import ModelConfig
+from roadsight.detect.head import PredictionHead, group_taps_by_stride
+from roadsight.detect.loss import DetectionLoss
+from roadsight.detect.matcher import Matcher
+from roadsight.detect.postprocess import Postprocess, class_scores
+
+IMAGENET_MEAN = (0.485, 0.456, 0.406)
+IMAGENET_STD = (0.229, 0.224, 0.225)
+
+
+class Detector(nn.Module):
+    """One-stage anchor-based detector.
+
+    Input: ``images`` float ``B×3×H×W`` RGB in [0, 1], any H×W: they are resized to
+    ``input_size`` and normalized here, so callers (and an ONNX export) pass plain images.
+    Training (``model.train()``, ``targets`` given): returns ``{"loss", "loss_cls", "loss_bg",
+    "loss_box", ...}``; targets are dicts with ``boxes`` (G×4 x1 y1 x2 y2 in *input_size*
+    pixels), ``labels`` (G, 1-based class index) and optionally ``ignore`` (M×4 regions that
+    give no negatives). Evaluation: a list of ``{boxes, scores, labels}`` per image, boxes in
+    the pixels of ``original_sizes`` (default: the size of ``images`` as passed in).
+
+    Args:
+        backbone: returns the named taps (``detect.backbones``).
+        anchors: anchor grid per prediction map (``detect.anchors.AnchorGrid``).
+        head: 3×3 prediction convs (``detect.head.PredictionHead``).
+        coder: eq. 3.1 box parametrisation (torchvision ``BoxCoder``).
+        matcher: anchor-to-ground-truth assignment (``detect.matcher.Matcher``).
+        loss: eq. 3.2–3.6 plus background (``detect.loss.DetectionLoss``).
+        postprocess: threshold, top-k, per-class NMS (``detect.postprocess.Postprocess``).
+        input_size: network input (height, width).
+        classes: class names, index i+1 in the labels.
+    """
+
+    def __init__(self, backbone: Backbone, anchors: AnchorGrid, head: PredictionHead,
+                 coder: BoxCoder, matcher: Matcher, loss: DetectionLoss,
+                 postprocess: Postprocess, input_size: tuple[int, int],
+                 classes: list[str]) -> None:
+        super().__init__()
+        self.backbone = backbone
+        self.anchors = anchors
+        self.head = head
+        self.coder = coder
+        self.matcher = matcher
+        self.loss = loss
+        self.postprocess = postprocess
+        self.input_size = tuple(input_size)
+        self.classes = list(classes)
+        self.register_buffer("mean", torch.tensor(IMAGENET_MEAN).view(1, 3, 1, 1),
+                             persistent=False)
+        self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1),
+                             persistent=False)
+
+    def raw(self, images: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """Network part: ``(B, 3, H, W)`` -> deltas ``(B, A, 4)``, logits ``(B, A, 1+C)``,
+        anchors ``(A, 4)``, all at ``input_size``."""
+        if tuple(images.shape[-2:]) != self.input_size:
+            images = F.interpolate(images, size=self.input_size, mode="bilinear",
+                                   align_corners=False, antialias=True)
+        x = (images - self.mean) / self.std
+        deltas, logits, sizes = self.head(self.backbone(x))
+        return deltas, logits, self.anchors(sizes, self.input_size)
+
+    def decode(self, deltas: Tensor, anchors: Tensor) -> Tensor:
+        """Eq. 3.1: offsets ``(B, A, 4)`` on anchors ``(A, 4)`` -> boxes ``(B, A, 4)``."""
+        b = deltas.shape[0]
+        flat = self.coder.decode_single(deltas.reshape(-1, 4), anchors.repeat(b, 1))
+        return flat.view(b, -1, 4)
+
+    def forward(self, images: Tensor, targets: list[dict[str, Tensor]] | None = None,
+                original_sizes: list[tuple[int, int]] | None = None) -> Any:
+        passed_size = tuple(images.shape[-2:])
+        deltas, logits, anchors = self.raw(images)
+        if self.training:
+            if targets is None:
+                raise ValueError("training mode needs targets")
+            matches = torch.stack([self.matcher(anchors, t["boxes"], t.get("ignore"))
+                                   for t in targets])
+            return self.loss(deltas, logits, anchors, matches, targets, self.coder)
+        boxes = self.decode(deltas, anchors)
+        scores = class_scores(logits, self.loss.background)
+        detections = self.postprocess(boxes, scores, self.input_size)
+        sizes = original_sizes or [passed_size] * len(detections)
+        return [rescale(d, self.input_size, size) for d, size in zip(detections, sizes,
+                                                                      strict=True)]
+
+
+def rescale(detection: dict[str, Tensor], from_size: tuple[int, int],
+            to_size: tuple[int, int]) -> dict[str, Tensor]:
+    """Map boxes from network-input pixels back to the original image's pixels."""
+    sy, sx = to_size[0] / from_size[0], to_size[1] / from_size[1]
+    scale = torch.tensor([sx, sy, sx, sy], dtype=detection["boxes"].dtype,
+                         device=detection["boxes"].device)
+    return {**detection, "boxes": detection["boxes"] * scale}
+
+
+def build_detector(config: ModelConfig, weights: str | None = "config") -> Detector:
+    """Assemble a :class:`Detector`; ``weights`` overrides ``config.backbone.weights``."""
+    if config.anchors is None:
+        raise ValueError("anchors are not set (None means: compute them by k-means first)")
+    bb = config.backbone
+    backbone = build_backbone(bb.name, bb.taps, bb.weights if weights == "config" else weights,
+                              bb.batch_norm, bb.wide)
+    groups = group_taps_by_stride(bb.taps, backbone.strides)
+    shapes = split_anchors_by_scale(config.anchors, [backbone.strides[g[0]] for g in groups])
+    anchors = AnchorGrid(shapes)
+    num_classes = len(config.classes)
+    prior = 0.99  # initial P(background): training starts from "nothing here"
+    if config.loss.background == "ssd":
+        column0_bias = math.log(prior * num_classes / (1 - prior))
+    else:
+        column0_bias = -math.log(prior / (1 - prior))
+    head = PredictionHead(groups, backbone.channels, anchors.anchors_per_cell(), num_classes,
+                          config.head_dropout, column0_bias)
+    coder = BoxCoder(weights=tuple(config.coder_weights))
+    width, height = config.input_size
+    return Detector(backbone, anchors, head, coder, config.matcher, config.loss,
+                    config.postprocess, (height, width), config.classes)
+
+
+def model_config_of(config: dict[str, Any]) -> ModelConfig:
+    """The model part of a saved config (a full training config or a model config)."""
+    data = config.get("model", config)
+    return config_from_dict(ModelConfig, data, where="checkpoint config.model")
+
+
+def build_from_config(config: dict[str, Any]) -> Detector:
+    """Rebuild the network from a checkpoint's config; the weights come from the checkpoint,
+    so nothing is downloaded."""
+    return build_detector(model_config_of(config), weights=None)
+

@@ -1,0 +1,52 @@
+"""From decoded boxes and score logits to final detections (the document's "refinement").
+
+Per image: class scores, score threshold, the top ``pre_nms_top_k`` (anchor, class) pairs,
+per-class NMS (``batched_nms``, IoU 0.4 like SqueezeDet) and at most ``max_detections``
+boxes, clipped to the image. SqueezeDet keeps its top 64 boxes before NMS; so do we by default.
+The same code runs after the PyTorch model and after an ONNX Runtime session.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import torch
+from torch import Tensor
+from torchvision.ops import batched_nms, clip_boxes_to_image
+
+
+def class_scores(logits: Tensor, background: str) -> Tensor:
+    """``(N, A, 1+C) -> (N, A, C)`` per-class probabilities."""
+    if background == "ssd":
+        return logits.softmax(dim=-1)[..., 1:]
+    # SqueezeDet: P(class) = P(object) · P(class | object).
+    return torch.sigmoid(logits[..., :1]) * logits[..., 1:].softmax(dim=-1)
+
+
+@dataclass
+class Postprocess:
+    """Selects the final boxes; labels are 1-based (0 is background), as in torchvision."""
+
+    score_threshold: float = 0.01
+    pre_nms_top_k: int = 64
+    nms_iou: float = 0.4
+    max_detections: int = 64
+
+    def __call__(self, boxes: Tensor, scores: Tensor, image_size: tuple[int, int]
+                 ) -> list[dict[str, Tensor]]:
+        """``boxes (N, A, 4)`` in input pixels, ``scores (N, A, C)``, ``image_size (H, W)``."""
+        out = []
+        num_classes = scores.shape[-1]
+        for img_boxes, img_scores in zip(boxes, scores, strict=True):
+            flat = img_scores.flatten()  # (A*C,) anchor-major
+            keep = torch.nonzero(flat > self.score_threshold).squeeze(1)
+            top = flat[keep].topk(min(self.pre_nms_top_k, keep.numel())).indices
+            keep = keep[top]
+            anchor, label = keep // num_classes, keep % num_classes
+            b = clip_boxes_to_image(img_boxes[anchor], image_size)
+            s = flat[keep]
+            valid = (b[:, 2] > b[:, 0]) & (b[:, 3] > b[:, 1])
+            b, s, label = b[valid], s[valid], label[valid]
+            kept = batched_nms(b, s, label, self.nms_iou)[: self.max_detections]
+            out.append({"boxes": b[kept], "scores": s[kept], "labels": label[kept] + 1})
+        return out

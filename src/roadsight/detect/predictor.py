@@ -1,0 +1,124 @@
+"""Run a detector on RGB images: the PyTorch model or its ONNX export, one interface.
+
+Both resize every image to the network input, batch, run, post-process with the same
+``detect.postprocess`` code and map boxes back to each image's own pixels, so predictions
+and evaluations cannot drift apart between the two runtimes.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+import torch
+import torch.nn.functional as F
+from torch import Tensor
+
+from roadsight.core.errors import RoadsightError
+from roadsight.detect.config import ModelConfig
+from roadsight.detect.model import Detector, rescale
+from roadsight.detect.postprocess import Postprocess, class_scores
+
+CONFIG_KEY = "roadsight_model_config"
+
+
+class Predictor(Protocol):
+    """Anything that turns RGB uint8 ``H×W×3`` images into per-image detections."""
+
+    classes: list[str]
+    input_size: tuple[int, int]
+
+    def __call__(self, images: Sequence[np.ndarray]) -> list[dict[str, np.ndarray]]: ...
+
+
+def to_input(images: Sequence[np.ndarray], input_size: tuple[int, int]) -> Tensor:
+    """RGB uint8 images of any sizes -> ``(B, 3, H, W)`` float in [0, 1] at ``input_size``."""
+    batch = []
+    for rgb in images:
+        x = torch.from_numpy(np.array(rgb)).permute(2, 0, 1)[None].float() / 255
+        if tuple(x.shape[-2:]) != input_size:
+            # antialias, like the training resize (datasets.transforms), so a 2× downscale
+            # looks the same at training and at test time.
+            x = F.interpolate(x, size=input_size, mode="bilinear", align_corners=False,
+                              antialias=True)
+        batch.append(x)
+    return torch.cat(batch)
+
+
+def _numpy(detections: list[dict[str, Tensor]]) -> list[dict[str, np.ndarray]]:
+    return [{k: v.detach().cpu().numpy() for k, v in d.items()} for d in detections]
+
+
+class TorchPredictor:
+    """A :class:`Detector` in eval mode on ``device``."""
+
+    def __init__(self, model: Detector, device: str | torch.device = "cpu") -> None:
+        self.model = model.eval().to(device)
+        self.device = device
+        self.classes = model.classes
+        self.input_size = model.input_size
+
+    @torch.no_grad()
+    def __call__(self, images: Sequence[np.ndarray]) -> list[dict[str, np.ndarray]]:
+        x = to_input(images, self.input_size).to(self.device)
+        sizes = [tuple(rgb.shape[:2]) for rgb in images]
+        return _numpy(self.model(x, original_sizes=sizes))
+
+
+class OnnxPredictor:
+    """An exported model (``detect.export``) on ONNX Runtime; decoding is in the graph, the
+    score selection and NMS run here, in the same code as the PyTorch path."""
+
+    def __init__(self, path: str | Path, threads: int | None = None) -> None:
+        try:
+            import onnxruntime as ort
+        except ImportError:
+            raise RoadsightError("running .onnx models needs onnxruntime "
+                                 "(pip install onnxruntime)") from None
+        from roadsight.core.config import config_from_dict
+
+        options = ort.SessionOptions()
+        if threads:
+            options.intra_op_num_threads = threads
+        try:
+            self.session = ort.InferenceSession(str(path), options,
+                                                providers=["CPUExecutionProvider"])
+        except Exception as problem:  # onnxruntime raises its own untyped errors
+            raise RoadsightError(f"{path}: cannot load ONNX model ({problem})") from None
+        meta = self.session.get_modelmeta().custom_metadata_map
+        if CONFIG_KEY not in meta:
+            raise RoadsightError(f"{path}: not a roadsight detector export (no {CONFIG_KEY})")
+        config = config_from_dict(ModelConfig, json.loads(meta[CONFIG_KEY]), where=str(path))
+        self.classes = config.classes
+        self.input_size = (config.input_size[1], config.input_size[0])
+        self.background = config.loss.background
+        self.postprocess: Postprocess = config.postprocess
+
+    def raw(self, x: Tensor) -> dict[str, np.ndarray]:
+        """Graph outputs ``deltas, logits, boxes`` for an input batch."""
+        names = [o.name for o in self.session.get_outputs()]
+        values = self.session.run(names, {"images": x.numpy()})
+        return dict(zip(names, values, strict=True))
+
+    def __call__(self, images: Sequence[np.ndarray]) -> list[dict[str, np.ndarray]]:
+        x = to_input(images, self.input_size)
+        out = self.raw(x)
+        scores = class_scores(torch.from_numpy(out["logits"]), self.background)
+        detections = self.postprocess(torch.from_numpy(out["boxes"]), scores, self.input_size)
+        return _numpy([rescale(d, self.input_size, tuple(rgb.shape[:2]))
+                       for d, rgb in zip(detections, images, strict=True)])
+
+
+def load_predictor(path: str | Path, device: str = "cpu") -> Predictor:
+    """A checkpoint (``.pt``) or an ONNX export (``.onnx``), ready to run."""
+    path = Path(path)
+    if not path.exists():
+        raise RoadsightError(f"{path}: model file not found")
+    if path.suffix == ".onnx":
+        return OnnxPredictor(path)
+    from roadsight.core.checkpoint import load_model
+
+    return TorchPredictor(load_model(path, task="detect"), device)

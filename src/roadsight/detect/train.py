@@ -1,0 +1,96 @@
+"""Training the detector: the document's recipe on top of the shared loop (``core.trainer``).
+
+SGD with momentum, lr halved every ``lr_step`` steps (optionally after a linear warm-up, which
+training from scratch with BatchNorm likes), the batch of each step a pure function of
+``(seed, step)``, and periodic KITTI evaluation of the validation split with the official
+protocol. Anchors set to None are computed here by k-means on the training labels and stored
+in the saved config, so the checkpoint rebuilds the same model.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+from pathlib import Path
+
+import numpy as np
+import torch
+
+from roadsight.core.config import config_to_dict
+from roadsight.core.seeding import seed_everything
+from roadsight.core.trainer import FitResult, fit
+from roadsight.datasets.detection import DetectionBatches, DetectionFrames
+from roadsight.detect.anchors import anchors_kmeans
+from roadsight.detect.config import DetectConfig
+from roadsight.detect.evaluate import evaluate_predictor, metrics_of
+from roadsight.detect.model import build_detector
+from roadsight.detect.predictor import TorchPredictor
+from roadsight.formats.kitti_object import KittiObjectRoot
+
+
+def label_sizes(frames: DetectionFrames) -> np.ndarray:
+    """(w, h) of every trainable ground-truth box, in network-input pixels."""
+    sizes = []
+    for i in range(len(frames)):
+        labels = frames.labels(i)
+        keep = np.isin(labels.type, frames.classes)
+        if not keep.any():
+            continue
+        h, w = frames.image(i).shape[:2]
+        box = labels.bbox[keep]
+        sizes.append(np.stack([(box[:, 2] - box[:, 0]) * frames.width / w,
+                               (box[:, 3] - box[:, 1]) * frames.height / h], axis=1))
+    return np.concatenate(sizes) if sizes else np.empty((0, 2))
+
+
+def lr_lambda(config: DetectConfig):
+    """Multiplier of the base lr at a step: warm-up, then ``lr_gamma`` every ``lr_step``."""
+    optim = config.optim
+
+    def factor(step: int) -> float:
+        warm = min(1.0, (step + 1) / optim.warmup_steps) if optim.warmup_steps else 1.0
+        return warm * optim.lr_gamma ** (step // optim.lr_step)
+    return factor
+
+
+def _frames(config: DetectConfig, data: Path, split: str) -> DetectionFrames:
+    m = config.model
+    # Without ImageSets/<split>.txt every frame is used (said in the CLI's output).
+    chosen = split if KittiObjectRoot(data).split_path(split).exists() else "all"
+    return DetectionFrames(data, m.classes, m.input_size, split=chosen,
+                           min_height=config.data.min_height, cache_mb=config.data.cache_mb)
+
+
+def train(config: DetectConfig, data: str | Path, run_dir: str | Path, *, resume: bool = False,
+          device: str = "cpu", progress: bool = True) -> tuple[FitResult, DetectConfig]:
+    """Train on ``data``'s train split (all frames without one); evaluate on its val split."""
+    seed_everything(config.seed)
+    train_frames = _frames(config, Path(data), config.data.train_split)
+    val_frames = _frames(config, Path(data), config.data.val_split)
+    if config.model.anchors is None:
+        shapes = anchors_kmeans(label_sizes(train_frames), config.model.anchors_k,
+                                seed=config.seed)
+        config = replace(config, model=replace(config.model, anchors=np.round(shapes, 2)
+                                               .tolist()))
+    model = build_detector(config.model)
+    optimizer = torch.optim.SGD(model.parameters(), lr=config.optim.lr,
+                                momentum=config.optim.momentum,
+                                weight_decay=config.optim.weight_decay)
+    scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lr_lambda(config))
+    batches = DetectionBatches(train_frames, config.optim.batch_size, config.seed,
+                               config.data.augment)
+
+    def loss_at(net, batch):
+        images, targets = batch
+        targets = [{k: v.to(device) for k, v in t.items()} for t in targets]
+        return net(images.to(device), targets)
+
+    def evaluate(net) -> dict[str, float]:
+        result, _ = evaluate_predictor(TorchPredictor(net, device), val_frames,
+                                       limit=config.data.val_max_frames)
+        return metrics_of(result)
+
+    result = fit(task="detect", run_dir=run_dir, model=model, optimizer=optimizer,
+                 scheduler=scheduler, config=config_to_dict(config), loop=config.loop,
+                 batch_at=batches, loss_at=loss_at, evaluate=evaluate, best_key="map_r40",
+                 resume=resume, device=device, progress=progress)
+    return result, config

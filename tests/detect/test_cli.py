@@ -1,0 +1,98 @@
+"""``roadsight detect ...`` on a tiny KITTI root: help, anchors, train, val, predict, export."""
+
+from __future__ import annotations
+
+import pytest
+from click.testing import CliRunner
+
+from roadsight.cli.main import main, main_group
+
+
+def run(*args: str) -> str:
+    result = CliRunner().invoke(main_group, list(args), catch_exceptions=False)
+    assert result.exit_code == 0, result.output
+    return result.output
+
+
+@pytest.mark.parametrize("command", ["anchors", "train", "val", "predict", "export"])
+def test_every_command_explains_itself(command: str) -> None:
+    text = run("detect", command, "--help")
+    assert "Usage:" in text and len(text.splitlines()) > 5
+
+
+def test_anchors_prints_kmeans_shapes_and_saves_a_config(tiny_kitti, tmp_path) -> None:
+    text = run("detect", "anchors", "--data", str(tiny_kitti), "--k", "3",
+               "--save", str(tmp_path / "a.yaml"))
+    assert "anchors: [[" in text and "mean best IoU" in text
+    assert "anchors:" in (tmp_path / "a.yaml").read_text()
+
+
+@pytest.fixture(scope="module")
+def trained(tiny_kitti, tmp_path_factory):
+    import torch
+
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)  # see conftest.one_torch_thread (module scope runs before it)
+    run_dir = tmp_path_factory.mktemp("cli") / "run"
+    text = run("detect", "train", "--config", "squeezenet-v1", "--data", str(tiny_kitti),
+               "--steps", "2", "--batch-size", "2", "--weights", "none", "--device", "cpu",
+               "--out", str(run_dir), "model.input_size=[96,48]", "model.classes=[Car]",
+               "model.anchors=null", "model.anchors_k=3", "loop.log_every=1")
+    torch.set_num_threads(threads)
+    assert "step 2" in text
+    return run_dir
+
+
+def test_train_writes_run_folder(trained) -> None:
+    assert (trained / "checkpoints" / "last.pt").exists()
+    assert (trained / "config.yaml").exists() and (trained / "metrics.csv").exists()
+    header = (trained / "metrics.csv").read_text().splitlines()[0]
+    assert {"loss", "loss_cls", "loss_bg", "loss_box"} <= set(header.split(","))
+
+
+def test_val_prints_the_kitti_table_and_costs(trained, tiny_kitti, tmp_path) -> None:
+    text = run("detect", "val", "--model", str(trained / "checkpoints" / "last.pt"),
+               "--data", str(tiny_kitti), "--out", str(tmp_path))
+    assert "GFLOPs" in text and "FPS" in text and "parameters" in text
+    assert len(list((tmp_path / "data").glob("*.txt"))) == 6
+
+
+def test_predict_writes_results_and_drawings(trained, tiny_kitti, tmp_path) -> None:
+    run("detect", "predict", "--model", str(trained / "checkpoints" / "last.pt"),
+        str(tiny_kitti), "--out", str(tmp_path))
+    assert len(list((tmp_path / "data").glob("*.txt"))) == 6
+    assert len(list((tmp_path / "images").glob("*.png"))) == 6
+
+
+def test_export_then_predict_with_onnx_runtime(trained, tiny_kitti, tmp_path) -> None:
+    pytest.importorskip("onnxruntime")
+    onnx_path = tmp_path / "m.onnx"
+    run("detect", "export", "--model", str(trained / "checkpoints" / "last.pt"),
+        "--out", str(onnx_path), "--int8", "--calib", str(tiny_kitti), "--calib-frames", "2")
+    assert onnx_path.exists() and onnx_path.with_suffix(".int8.onnx").exists()
+    image = next((tiny_kitti / "training" / "image_2").glob("*.png"))
+    run("detect", "predict", "--model", str(onnx_path), str(image), "--out", str(tmp_path / "p"))
+    assert (tmp_path / "p" / "data" / f"{image.stem}.txt").exists()
+
+
+def test_unknown_preset_is_a_one_line_error(tiny_kitti, capsys) -> None:
+    with pytest.raises(SystemExit) as stop:
+        main(["detect", "train", "--config", "no-such-preset", "--data", str(tiny_kitti)])
+    assert stop.value.code == 2
+    assert "no detector preset 'no-such-preset'" in capsys.readouterr().err
+
+
+def test_predict_runs_and_draws_on_real_kitti_frames(trained, shared_data, tmp_path) -> None:
+    root = shared_data / "kitti_object"
+    text = run("detect", "predict", "--model", str(trained / "checkpoints" / "last.pt"),
+               str(root), "--out", str(tmp_path), "--draw-score", "0")
+    assert "20 images" in text
+    drawn = sorted((tmp_path / "images").glob("*.png"))
+    assert len(drawn) == 20
+    from roadsight.formats.kitti_object import read_image, read_results
+
+    # Drawn at the frame's own size (sizes vary in KITTI), results inside the frame.
+    original = read_image(root / "training" / "image_2" / drawn[0].name)
+    assert read_image(drawn[0]).shape == original.shape
+    results = read_results(tmp_path / "data" / f"{drawn[0].stem}.txt")
+    assert (results.bbox[:, 2] <= original.shape[1]).all()

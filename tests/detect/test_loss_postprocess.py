@@ -1,0 +1,97 @@
+"""Loss terms (eq. 3.2–3.6 + background) and the final selection of boxes."""
+
+from __future__ import annotations
+
+import math
+
+import pytest
+import torch
+from torchvision.models.detection._utils import BoxCoder
+
+from roadsight.detect.loss import DetectionLoss
+from roadsight.detect.matcher import IGNORED, NEGATIVE
+from roadsight.detect.postprocess import Postprocess, class_scores
+
+CODER = BoxCoder(weights=(1.0, 1.0, 1.0, 1.0))
+A = 40  # anchors
+
+
+def setup(n_classes: int = 2):
+    anchors = torch.stack([torch.tensor([i * 10.0, 0.0, i * 10.0 + 20.0, 20.0]) for i in range(A)])
+    target = {"boxes": anchors[[3]] + torch.tensor([1.0, 1.0, 2.0, 2.0]),
+              "labels": torch.tensor([2])}
+    matches = torch.full((1, A), NEGATIVE)
+    matches[0, 3] = 0
+    deltas = CODER.encode_single(target["boxes"].expand(A, 4), anchors)[None]  # exact boxes
+    logits = torch.zeros(1, A, 1 + n_classes)
+    return anchors, target, matches, deltas, logits
+
+
+def test_exact_boxes_give_zero_box_loss_and_wrong_ones_do_not() -> None:
+    anchors, target, matches, deltas, logits = setup()
+    loss = DetectionLoss()(deltas, logits, anchors, matches, [target], CODER)
+    assert loss["loss_box"].item() == pytest.approx(0.0, abs=1e-6)
+    worse = DetectionLoss()(deltas + 0.5, logits, anchors, matches, [target], CODER)
+    assert worse["loss_box"] > 0.1
+
+
+def test_hard_negative_mining_keeps_three_negatives_per_positive() -> None:
+    anchors, target, matches, deltas, logits = setup()
+    loss = DetectionLoss(negatives_per_positive=3, min_negatives=0)(
+        deltas, logits, anchors, matches, [target], CODER)
+    # Uniform logits over 3 columns: every term is log(3); 1 positive, 3 mined negatives.
+    assert loss["loss_cls"].item() == pytest.approx(math.log(3))
+    assert loss["loss_bg"].item() == pytest.approx(3 * math.log(3))
+    assert loss["loss"].item() == pytest.approx(4 * math.log(3), rel=1e-5)
+
+
+def test_hardest_negatives_are_the_ones_mined() -> None:
+    anchors, target, matches, deltas, logits = setup()
+    logits[0, 10, 1] = 5.0  # one confident false positive
+    loss = DetectionLoss(negatives_per_positive=1, min_negatives=0)(
+        deltas, logits, anchors, matches, [target], CODER)
+    expected = -torch.log_softmax(torch.tensor([0.0, 5.0, 0.0]), 0)[0]
+    assert loss["loss_bg"].item() == pytest.approx(expected.item(), rel=1e-5)
+
+
+def test_ignored_anchors_contribute_nothing() -> None:
+    anchors, target, matches, deltas, logits = setup()
+    logits[0, 20:, 1] = 9.0
+    matches[0, 20:] = IGNORED
+    loss = DetectionLoss(negatives_per_positive=3, min_negatives=0)(
+        deltas, logits, anchors, matches, [target], CODER)
+    assert loss["loss_bg"].item() == pytest.approx(3 * math.log(3))
+
+
+def test_squeezedet_background_logs_objectness_terms() -> None:
+    anchors, target, matches, deltas, logits = setup()
+    logits[..., 0] = -20.0  # objectness ~0 everywhere
+    loss = DetectionLoss(background="squeezedet")(deltas, logits, anchors, matches, [target], CODER)
+    assert set(loss) == {"loss", "loss_cls", "loss_obj", "loss_bg", "loss_box"}
+    # The positive's box is exact, so its objectness target is IoU 1: error ~1, weight 75.
+    assert loss["loss_obj"].item() == pytest.approx(75.0, rel=1e-3)
+    assert loss["loss_bg"].item() == pytest.approx(0.0, abs=1e-6)
+
+
+def test_class_scores_ssd_and_squeezedet() -> None:
+    logits = torch.tensor([[[0.0, 0.0, 0.0]]])
+    torch.testing.assert_close(class_scores(logits, "ssd"), torch.full((1, 1, 2), 1 / 3))
+    torch.testing.assert_close(class_scores(logits, "squeezedet"), torch.full((1, 1, 2), 0.25))
+
+
+def test_nms_is_per_class_and_boxes_are_clipped() -> None:
+    boxes = torch.tensor([[[10.0, 10.0, 50.0, 50.0], [12.0, 12.0, 52.0, 52.0],
+                           [80.0, -5.0, 120.0, 30.0]]])
+    scores = torch.tensor([[[0.9, 0.0], [0.8, 0.7], [0.0, 0.6]]])
+    out = Postprocess(score_threshold=0.05, nms_iou=0.4)(boxes, scores, (100, 100))[0]
+    # box 1 as class 1 is suppressed by box 0; as class 2 it survives (other class).
+    assert out["labels"].tolist() == [1, 2, 2]
+    torch.testing.assert_close(out["scores"], torch.tensor([0.9, 0.7, 0.6]))
+    torch.testing.assert_close(out["boxes"][2], torch.tensor([80.0, 0.0, 100.0, 30.0]))
+
+
+def test_top_k_and_max_detections_bound_the_output() -> None:
+    boxes = torch.stack([torch.tensor([i * 30.0, 0.0, i * 30.0 + 20, 20]) for i in range(10)])[None]
+    scores = torch.linspace(0.1, 1.0, 10).view(1, 10, 1)
+    out = Postprocess(pre_nms_top_k=5, max_detections=3)(boxes, scores, (1000, 1000))[0]
+    torch.testing.assert_close(out["scores"], torch.tensor([1.0, 0.9, 0.8]))

@@ -1,0 +1,66 @@
+"""Detector assembly: tap fusion, output contract, boxes in original pixels, reloading."""
+
+from __future__ import annotations
+
+import torch
+
+import roadsight
+from roadsight.core.checkpoint import save_checkpoint
+from roadsight.core.config import apply_overrides, config_to_dict
+from roadsight.detect.config import load_detect_config
+from roadsight.detect.model import build_detector
+
+
+def test_three_tap_preset_concatenates_same_stride_and_splits_anchors_by_scale() -> None:
+    config = load_detect_config("squeezenet-v2-3tap").model
+    config = apply_overrides(config, ["backbone.weights=null", "input_size=[256,128]"])
+    model = build_detector(config)
+    assert model.head.groups == [["fire11", "fire9"], ["fire6"]]
+    assert model.head.convs[0].in_channels == 512 + 512
+    fine = model.anchors.shapes1  # stride 8 takes the smallest anchors
+    coarse = model.anchors.shapes0
+    assert fine.prod(1).max() <= coarse.prod(1).min()
+    model.eval()
+    with torch.no_grad():
+        deltas, logits, anchors = model.raw(torch.rand(1, 3, 128, 256))
+    expected = 8 * 16 * 4 + 16 * 32 * 5  # cells × anchors of the s16 and s8 maps
+    assert deltas.shape == (1, expected, 4) and logits.shape == (1, expected, 1 + 3)
+    assert anchors.shape == (expected, 4)
+
+
+def test_training_returns_named_losses_and_eval_returns_detections(tiny_config) -> None:
+    model = build_detector(tiny_config())
+    images = torch.rand(2, 3, 48, 96)
+    targets = [{"boxes": torch.tensor([[10.0, 10.0, 40.0, 30.0]]), "labels": torch.tensor([1]),
+                "ignore": torch.zeros(0, 4)},
+               {"boxes": torch.zeros(0, 4), "labels": torch.zeros(0, dtype=torch.int64)}]
+    losses = model.train()(images, targets)
+    assert {"loss", "loss_cls", "loss_bg", "loss_box"} <= set(losses)
+    losses["loss"].backward()
+    out = model.eval()(images)
+    assert len(out) == 2 and set(out[0]) == {"boxes", "scores", "labels"}
+
+
+def test_boxes_come_back_in_the_pixels_of_the_image_passed_in(tiny_config) -> None:
+    torch.manual_seed(0)
+    model = build_detector(tiny_config(**{"postprocess.score_threshold": 0.0})).eval()
+    small = torch.rand(1, 3, 48, 96)
+    big = torch.nn.functional.interpolate(small, size=(96, 192), mode="bilinear")
+    with torch.no_grad():
+        at_input = model(small)[0]
+        at_double = model(big)[0]
+        at_named = model(small, original_sizes=[(480, 960)])[0]
+    assert at_input["boxes"][:, 2].max() <= 96 and at_input["boxes"][:, 3].max() <= 48
+    torch.testing.assert_close(at_named["boxes"], at_input["boxes"] * 10)
+    assert at_double["boxes"][:, 2].max() > 96  # mapped to 192-pixel-wide frame
+
+
+def test_roadsight_load_rebuilds_the_model_from_a_checkpoint(tmp_path, tiny_config) -> None:
+    config = tiny_config()
+    model = build_detector(config)
+    save_checkpoint(tmp_path / "m.pt", task="detect", config={"model": config_to_dict(config)},
+                    model=model)
+    again = roadsight.load(tmp_path / "m.pt")
+    x = torch.rand(1, 3, 48, 96)
+    with torch.no_grad():
+        torch.testing.assert_close(again.raw(x)[1], model.eval().raw(x)[1])

@@ -1,0 +1,76 @@
+"""Training end to end on a tiny KITTI root: it learns, and resume is exact."""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+
+import numpy as np
+import torch
+from torchvision.ops import box_iou
+
+from roadsight.core.checkpoint import load_checkpoint
+from roadsight.core.config import apply_overrides
+from roadsight.datasets.detection import DetectionFrames
+from roadsight.detect.config import DetectConfig
+from roadsight.detect.predictor import TorchPredictor
+from roadsight.detect.train import train
+
+NO_AUGMENT = ["data.augment.flip=false", "data.augment.scale=[1,1]", "data.augment.translate=0",
+              "data.augment.brightness=0", "data.augment.contrast=0", "data.augment.saturation=0"]
+
+
+def run_config(model_config, steps: int, *extra: str) -> DetectConfig:
+    config = dataclasses.replace(DetectConfig(), model=model_config)
+    return apply_overrides(config, [f"loop.steps={steps}", "loop.log_every=1",
+                                    "loop.checkpoint_every=2", "loop.eval_every=0",
+                                    "optim.batch_size=4", "optim.lr=0.02", *extra])
+
+
+def test_tiny_detector_overfits_a_few_frames(tiny_kitti, tiny_config, tmp_path) -> None:
+    torch.manual_seed(0)
+    config = run_config(tiny_config(), 120, *NO_AUGMENT)
+    result, _ = train(config, tiny_kitti, tmp_path / "run", progress=False)
+    with (tmp_path / "run" / "metrics.csv").open() as handle:
+        losses = [float(row["loss"]) for row in csv.DictReader(handle)]
+    assert np.mean(losses[-5:]) < 0.5 * np.mean(losses[:5])
+    assert "map_r40" in result.last_metrics  # the KITTI evaluation ran at the end
+    model = torch.load(result.last_path, weights_only=True)  # a plain checkpoint
+    assert model["task"] == "detect"
+    import roadsight
+
+    predictor = TorchPredictor(roadsight.load(result.last_path))
+    frames = DetectionFrames(tiny_kitti, ["Car"], [96, 48], split="all")
+    found = total = 0
+    for i in range(len(frames)):
+        labels = frames.labels(i)
+        cars = torch.tensor(labels.bbox[labels.type == "Car"], dtype=torch.float32)
+        detection = predictor([frames.image(i)])[0]
+        confident = torch.tensor(detection["boxes"][detection["scores"] > 0.2])
+        total += len(cars)
+        if len(confident):
+            found += int((box_iou(cars, confident).max(dim=1).values > 0.5).sum())
+    assert found >= 0.75 * total, f"{found} of {total} cars found"
+
+
+def test_resume_continues_exactly(tiny_kitti, tiny_config, tmp_path) -> None:
+    config = run_config(tiny_config(), 4)
+    train(config, tiny_kitti, tmp_path / "once", progress=False)
+    half = dataclasses.replace(config, loop=dataclasses.replace(config.loop, steps=2))
+    train(half, tiny_kitti, tmp_path / "twice", progress=False)
+    train(config, tiny_kitti, tmp_path / "twice", resume=True, progress=False)
+    once = load_checkpoint(tmp_path / "once" / "checkpoints" / "last.pt")["model"]
+    twice = load_checkpoint(tmp_path / "twice" / "checkpoints" / "last.pt")["model"]
+    assert once.keys() == twice.keys()
+    for key in once:
+        assert torch.equal(once[key], twice[key]), key
+
+
+def test_kmeans_anchors_are_computed_and_saved_when_unset(tiny_kitti, tiny_config,
+                                                          tmp_path) -> None:
+    config = run_config(tiny_config(anchors="null", anchors_k=2), 1)
+    result, resolved = train(config, tiny_kitti, tmp_path / "run", progress=False)
+    saved = load_checkpoint(result.last_path)["config"]["model"]["anchors"]
+    assert len(saved) == 2 and saved == resolved.model.anchors
+    # The shapes come from the cars: 20–32 px wide at the 96×48 input.
+    assert all(15 <= w <= 35 for w, _ in saved)
