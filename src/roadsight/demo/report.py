@@ -24,16 +24,52 @@ def _simulated_detector(report: Report, outcome: StageOutcome) -> None:
         report.image(plot, alt=f"precision-recall curve {Path(plot).stem}")
 
 
+def _detector_train(report: Report, outcome: StageOutcome) -> None:
+    summary = outcome.summary
+    report.heading("Still-image detector: training")
+    report.text(f"Preset {summary['preset']} ({summary['backbone']} backbone, input "
+                f"{summary['input_size'][0]}x{summary['input_size'][1]}), trained from "
+                f"scratch for {summary['steps']} steps on the synthetic train split with the "
+                "shared training loop (no ImageNet weights offline).")
+
+
+def _detector_eval(report: Report, outcome: StageOutcome) -> None:
+    summary = outcome.summary
+    report.heading("Still-image detector: KITTI evaluation (Table 3.1 style)")
+    report.text(f"{summary['val_frames']} synthetic validation frames at {summary['input']}; "
+                "official KITTI 2D protocol (Car IoU 0.7, Pedestrian/Cyclist 0.5).")
+    report.table(AP_HEADER, summary["rows"], caption="AP in percent; AP|R40 is official")
+    report.text("Source document, Table 3.1 (real KITTI, 11-point AP, their own 70/30 split, "
+                "ImageNet-pretrained, 50k steps on a Titan Xp): SqueezeNet V1 mAP 78.2 at "
+                "56.3 FPS; SqueezeNet V2 82.3 at 33.2 FPS. Not comparable: ours trains from "
+                "scratch for minutes on 2 CPU cores on synthetic images, and is timed on a CPU.",
+                note=True)
+    parity = summary["parity"]
+    report.table(["runtime", "FPS (this CPU)", "mAP|R40"], [
+        ["PyTorch (eager)", summary["fps_torch"], summary["map_r40"]],
+        ["ONNX Runtime", summary["fps_onnx"], summary["onnx_map_r40"]]],
+        caption=f"{summary['parameters_m']:.2f} M parameters, {summary['size_mb']:.1f} MB")
+    report.text(f"ONNX parity on {parity['images']} images: same detections "
+                f"{parity['same_detections']}, largest box difference "
+                f"{parity['max_box_diff_px']:.2e} px, largest score difference "
+                f"{parity['max_score_diff']:.2e}.")
+    for plot in summary["plots"]:
+        report.image(plot, alt=f"precision-recall curve {Path(plot).stem}")
+    for sample in summary["samples"]:
+        report.image(sample, alt=f"detections on {Path(sample).stem}")
+
+
 def _synth_object(report: Report, outcome: StageOutcome) -> None:
     summary = outcome.summary
     report.heading("Synthetic world: KITTI object data")
     per_frame = ", ".join(f"{k} {v:.2f}" for k, v in summary["per_frame"].items())
-    report.text(f"{summary['frames']} frames rendered. Objects per frame: {per_frame} "
-                "(KITTI has Car 3.8, Pedestrian 0.6, Cyclist 0.22, DontCare 1.5).")
+    report.text(f"{summary['frames']} frames rendered at {summary['size']}. Objects per frame: "
+                f"{per_frame} (KITTI has Car 3.8, Pedestrian 0.6, Cyclist 0.22, DontCare 1.5).")
     report.image(outcome.folder / "preview.png", alt="contact sheet of synthetic frames")
 
 
-SECTIONS = {"synth-object": _synth_object, "simulated-detector": _simulated_detector}
+SECTIONS = {"synth-object": _synth_object, "simulated-detector": _simulated_detector,
+            "detector-train": _detector_train, "detector-eval": _detector_eval}
 
 
 def write_report(path: Path, outcomes: list[StageOutcome], budget: str, seed: int,

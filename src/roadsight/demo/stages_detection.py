@@ -19,16 +19,21 @@ from roadsight.formats.kitti_object import (
 from roadsight.formats.kitti_object_image import image_size
 
 
-def synth_object(folder: Path, frames: int, seed: int, workers: int) -> dict[str, Any]:
-    """Render a KITTI object data set with the synthetic world and summarise it."""
+def synth_object(folder: Path, frames: int, seed: int, workers: int,
+                 size: tuple[int, int] | None = None) -> dict[str, Any]:
+    """Render a KITTI object data set (``size`` = camera width, height) and summarise it."""
     from roadsight.formats.kitti_object_stats import object_statistics
     from roadsight.report.contact_sheet import contact_sheet
+    from roadsight.synth.camera import Camera
     from roadsight.synth.object_set import write_object_set
 
-    root = write_object_set(folder / "kitti", frames=frames, seed=seed, workers=workers)
+    camera = Camera.kitti(*size) if size else Camera.kitti()
+    root = write_object_set(folder / "kitti", frames=frames, seed=seed, camera=camera,
+                            workers=workers)
     stats = object_statistics(root)
     contact_sheet(folder / "kitti", folder / "preview.png", frames=8)
     return {"root": str(folder / "kitti"), "frames": stats["frames"],
+            "size": f"{camera.width}x{camera.height}",
             "objects": stats["objects"], "per_frame": stats["per_frame"]}
 
 
