@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import torch
+from torch import Tensor
 
 from roadsight.detect.anchors import (
     AnchorGrid,
@@ -55,3 +56,66 @@ def test_grid_centres_cells_and_orders_row_column_anchor() -> None:
     # index = (row * 3 + col) * K + k: row 1, col 2, anchor 0 has centre (40, 24).
     torch.testing.assert_close(boxes[(1 * 3 + 2) * 2 + 0], torch.tensor([35.0, 14.0, 45.0, 34.0]))
     torch.testing.assert_close(boxes[1], torch.tensor([-7.0, -7.0, 23.0, 23.0]))
+
+
+def test_grid_with_strides_places_cells_at_offset_plus_stride() -> None:
+    grid = AnchorGrid([np.array([[10.0, 10.0]])], strides=[16], offsets=[14.5])
+    boxes = grid([(2, 3)], (32, 48))
+    centres = (boxes[:, :2] + boxes[:, 2:]) / 2
+    torch.testing.assert_close(centres[0], torch.tensor([14.5, 14.5]))
+    torch.testing.assert_close(centres[1 * 3 + 2], torch.tensor([46.5, 30.5]))
+
+
+def _receptive_centres(backbone, tap: str, length: int, axis: int, size: tuple[int, int]
+                       ) -> dict[int, float]:
+    """Centre (input pixels) of each cell's receptive field along ``axis`` (3: x, 2: y), found
+    by lighting one pixel line at a time in a net of positive weights: a cell responds iff
+    the line is inside its receptive field (max-pool and ReLU keep any positive input)."""
+    images = torch.zeros(length, 3, *size)
+    for i in range(length):
+        images.select(axis, i)[i] = 1.0
+    with torch.no_grad():
+        response = backbone(images)[tap].sum(dim=1).amax(dim=4 - axis) > 0  # (length, cells)
+    centres = {}
+    for cell in range(response.shape[1]):
+        lit = torch.nonzero(response[:, cell])[:, 0]
+        if len(lit) and lit[0] > 0 and lit[-1] < length - 1:  # field inside the image
+            centres[cell] = (float(lit[0]) + float(lit[-1]) + 1) / 2
+    return centres
+
+
+def _anchor_centres(detector, tap: str, size: tuple[int, int], axis: int) -> Tensor:
+    """Anchor centres along x (``axis`` 0) or y (1) of a map's first row / column."""
+    h, w = detector.backbone(torch.zeros(1, 3, *size))[tap].shape[-2:]
+    anchors = detector.anchors([(h, w)], size)
+    centres = ((anchors[:, axis] + anchors[:, axis + 2]) / 2).view(h, w)
+    return centres[0] if axis == 0 else centres[:, 0]
+
+
+@pytest.mark.parametrize(("name", "tap"), [("squeezenet_v1", "fire6"),
+                                           ("squeezenet_v2", "fire5")])
+def test_anchor_centres_sit_on_their_cells_receptive_field(name: str, tap: str) -> None:
+    # Regression: anchors were spread evenly ((j + 0.5)·stride) while SqueezeNet's unpadded
+    # max-pools put cell j's field at 14.5 + 16·j: every anchor was 6.5 px off its features,
+    # most of a pedestrian anchor's width at 624×192.
+    from roadsight.detect.config import BackboneConfig, ModelConfig
+    from roadsight.detect.model import build_detector
+
+    config = ModelConfig(backbone=BackboneConfig(name=name, taps=[tap], weights=None),
+                         input_size=[160, 160], anchors=[[10.0, 10.0]])
+    detector = build_detector(config).eval()
+    with torch.no_grad():
+        for module in detector.backbone.modules():
+            if isinstance(module, torch.nn.Conv2d):
+                module.weight.fill_(1.0 / module.weight[0].numel())
+                module.bias.zero_()
+    # Thin images (one cell across the other axis) keep the probe batches cheap.
+    centre_x = _anchor_centres(detector, tap, (16, 160), 0)
+    centre_y = _anchor_centres(detector, tap, (160, 16), 1)
+    found_x = _receptive_centres(detector.backbone, tap, 160, 3, (16, 160))
+    found_y = _receptive_centres(detector.backbone, tap, 160, 2, (160, 16))
+    assert found_x and found_y
+    for cell, centre in found_x.items():
+        assert float(centre_x[cell]) == pytest.approx(centre, abs=0.01), cell
+    for cell, centre in found_y.items():
+        assert float(centre_y[cell]) == pytest.approx(centre, abs=0.01), cell

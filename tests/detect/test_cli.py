@@ -65,7 +65,6 @@ def test_predict_writes_results_and_drawings(trained, tiny_kitti, tmp_path) -> N
 
 
 def test_export_then_predict_with_onnx_runtime(trained, tiny_kitti, tmp_path) -> None:
-    pytest.importorskip("onnxruntime")
     onnx_path = tmp_path / "m.onnx"
     run("detect", "export", "--model", str(trained / "checkpoints" / "last.pt"),
         "--out", str(onnx_path), "--int8", "--calib", str(tiny_kitti), "--calib-frames", "2")

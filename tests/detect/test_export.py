@@ -3,15 +3,11 @@
 from __future__ import annotations
 
 import numpy as np
-import pytest
 import torch
 
 from roadsight.core.config import config_to_dict
 from roadsight.detect.model import build_detector
 from roadsight.detect.predictor import OnnxPredictor, TorchPredictor, to_input
-
-pytest.importorskip("onnx")
-pytest.importorskip("onnxruntime")
 
 
 def test_onnx_export_matches_pytorch(tmp_path, tiny_config) -> None:
@@ -26,6 +22,9 @@ def test_onnx_export_matches_pytorch(tmp_path, tiny_config) -> None:
             module.running_var.uniform_(0.5, 2.0)
     # Well-separated scores, as a trained head gives (an untrained one ties everywhere).
     torch.nn.init.normal_(model.head.convs[0].weight, std=0.3)
+    with torch.no_grad():  # but modest box offsets, so the top boxes land inside the image
+        conv = model.head.convs[0]
+        conv.weight.view(-1, model.head.num_outputs, *conv.weight.shape[1:])[:, :4] *= 0.1
     path = export_onnx(model, config_to_dict(config), tmp_path / "m.onnx")
     onnx_predictor = OnnxPredictor(path)
     rng = np.random.default_rng(0)

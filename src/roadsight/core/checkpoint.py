@@ -11,7 +11,6 @@ from __future__ import annotations
 import importlib
 import io
 import pickle
-import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -69,7 +68,10 @@ def load_checkpoint(path: str | Path, task: str | None = None) -> dict[str, Any]
         first = str(problem).strip().splitlines()[0] if str(problem).strip() else "unsafe"
         raise CheckpointError(f"{path}: refused to load (not a plain-weights checkpoint: "
                               f"{first})") from None
-    except (RuntimeError, EOFError, zipfile.BadZipFile, ValueError, OSError) as problem:
+    except Exception as problem:
+        # A corrupt file can fail anywhere inside torch's zip reader or its weights-only
+        # unpickler (RuntimeError, EOFError, KeyError, IndexError, TypeError, ...): all of
+        # them mean the same thing to the user.
         raise CheckpointError(f"{path}: not a readable checkpoint (truncated or corrupt: "
                               f"{type(problem).__name__})") from None
     if not isinstance(payload, dict) or payload.get("format") != FORMAT:

@@ -123,13 +123,21 @@ def load_config(cls: type[T], path: str | Path) -> T:
 
     path = Path(path)
     try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
+        text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise ConfigError(f"{path}: config file not found") from None
+    except UnicodeDecodeError as problem:
+        raise ConfigError(f"{path}: not a UTF-8 text file (byte {problem.start})") from None
+    except OSError as problem:
+        raise ConfigError(f"{path}: cannot read config ({problem.strerror or problem})") from None
+    try:
+        data = yaml.safe_load(text)
     except yaml.YAMLError as problem:
+        # PyYAML's own message spans several lines with a caret drawing; keep one line.
         mark = getattr(problem, "problem_mark", None)
         line = f":{mark.line + 1}" if mark is not None else ""
-        raise ConfigError(f"{path}{line}: not valid YAML ({problem})") from None
+        why = getattr(problem, "problem", None) or type(problem).__name__
+        raise ConfigError(f"{path}{line}: not valid YAML ({why})") from None
     return config_from_dict(cls, data or {}, where=str(path))
 
 

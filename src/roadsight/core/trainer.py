@@ -104,6 +104,12 @@ def fit(*, task: str, run_dir: str | Path, model: Any, optimizer: Any, scheduler
 
     if best_mode not in ("max", "min"):
         raise ValueError(f"best_mode must be 'max' or 'min', not {best_mode!r}")
+    for name in ("steps", "log_every", "checkpoint_every"):
+        if getattr(loop, name) < 1:
+            raise RoadsightError(f"{name} must be at least 1, not {getattr(loop, name)}")
+    if loop.eval_every < 0:
+        raise RoadsightError(f"eval_every must be 0 (only at the end) or more, not "
+                             f"{loop.eval_every}")
     run_dir = Path(run_dir)
     ckpt_dir = run_dir / "checkpoints"
     last_path, best_path = ckpt_dir / "last.pt", ckpt_dir / "best.pt"

@@ -1,0 +1,32 @@
+# CarRacing-v3 demonstrations (roadsight drive carracing collect): 96x96 chase view. The
+# bottom 12 rows draw the true speed and steering, so they are cropped (12/96 = 0.125) or the
+# model would read its own label. One camera: no side-camera offsets; a mirror flip is a
+# valid augmentation of the top-down view (steering negated).
+seed: 0
+test: 0.1
+val: 0.0
+loss: mse
+sequences:
+  sequences: 4
+  frames: 10
+  frame_size: [96, 96]
+  augment:
+    side_cameras: 0.0
+    flip: 0.5
+    source_width: 96
+model:
+  arch: l2fbskip
+  feedback: gt
+  hidden: 32
+  backbone:
+    name: sim
+    crop_top: 0.0
+    crop_bottom: 0.125
+    input_size: [32, 32]
+optim:
+  name: adam
+  lr: 0.001
+loop:
+  steps: 3000
+  log_every: 50
+  checkpoint_every: 500

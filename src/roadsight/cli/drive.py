@@ -1,0 +1,418 @@
+"""``roadsight drive ...``: train, evaluate and compare the chapter-5 models, drive, serve.
+
+Thin: parse options, call ``roadsight.drive``, print. torch is imported inside the commands.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import click
+
+from roadsight.core.errors import ConfigError, RoadsightError
+
+CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
+
+
+@click.group(name="drive", context_settings=CONTEXT,
+             help="End-to-end steering (chapter 5): train, evaluate, compare, drive, serve.")
+def group() -> None:
+    pass
+
+
+def _config(config_path: str | None, overrides: tuple[str, ...], **fields):
+    """Defaults <- YAML preset <- named options <- ``--set key=value``."""
+    import dataclasses
+
+    from roadsight.core.config import apply_overrides, load_config
+    from roadsight.drive.config import DriveConfig
+    from roadsight.drive.models import FEEDBACK_ARCHS, parse_arch
+
+    config = load_config(DriveConfig, config_path) if config_path else DriveConfig()
+    model, backbone, loop = config.model, config.model.backbone, config.loop
+    if fields.get("arch"):
+        arch, feedback = parse_arch(fields["arch"])
+        if fields.get("feedback"):
+            if arch not in FEEDBACK_ARCHS:
+                raise ConfigError(f"--feedback is only for l2fb and l2fbskip, not {arch} "
+                                  "(l1 always feeds back its own output)")
+            feedback = fields["feedback"]
+        model = dataclasses.replace(model, arch=arch, feedback=feedback)
+    elif fields.get("feedback"):
+        model = dataclasses.replace(model, feedback=fields["feedback"])
+    if fields.get("backbone"):
+        backbone = dataclasses.replace(backbone, name=fields["backbone"])
+    if fields.get("weights"):
+        backbone = dataclasses.replace(backbone, weights=fields["weights"])
+    if fields.get("steps") is not None:
+        loop = dataclasses.replace(loop, steps=fields["steps"])
+    config = dataclasses.replace(
+        config, model=dataclasses.replace(model, backbone=backbone), loop=loop,
+        **{k: fields[k] for k in ("data", "seed", "device", "test", "val", "threads") if
+           fields.get(k) is not None},
+        skip_missing=fields.get("skip_missing") or config.skip_missing)
+    return apply_overrides(config, list(overrides))
+
+
+def _common_train_options(function):
+    options = [
+        click.option("--data", type=click.Path(exists=True), help="driving_log.csv, "
+                     "interpolated.csv, or a folder holding one."),
+        click.option("--config", "config_path", type=click.Path(exists=True, dir_okay=False),
+                     help="YAML preset (e.g. configs/drive/sim.yaml); options below override it."),
+        click.option("--backbone", type=click.Choice(["sim", "vgg16", "pilotnet"]),
+                     help="Feature extractor: the document's simulator CNN, frozen VGG16 fc1, "
+                     "or NVIDIA PilotNet."),
+        click.option("--weights", help="vgg16 only: 'imagenet' or a state-dict PATH."),
+        click.option("--steps", type=int, help="Optimizer steps (one N x M batch each)."),
+        click.option("--seed", type=int, help="Seed for init, sampling and augmentation."),
+        click.option("--test", type=float, help="Last fraction of rows held out for testing."),
+        click.option("--val", type=float, help="Fraction before the test block for validation "
+                     "(best.pt by validation MAE)."),
+        click.option("--device", help="cpu, cuda, cuda:1 or auto."),
+        click.option("--threads", type=int, help="torch CPU threads (1 is fastest for the "
+                     "simulator CNN on a shared machine)."),
+        click.option("--skip-missing", is_flag=True, default=None,
+                     help="Drop log rows whose images are missing (counted) instead of failing."),
+        click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+                     help="Override any config field, e.g. --set optim.lr=3e-4 "
+                     "--set sequences.augment.flip=0."),
+    ]
+    for option in reversed(options):
+        function = option(function)
+    return function
+
+
+@group.command(context_settings=CONTEXT)
+@_common_train_options
+@click.option("--arch", help="base, l1, l2, l2fb, l2fbskip, or a Table 5.1 row such as "
+              "l2-fb-skip-gt / l2-fb-pre.")
+@click.option("--feedback", type=click.Choice(["gt", "pre"]),
+              help="Training feedback for l2fb / l2fbskip: ground truth or own prediction.")
+@click.option("--out", type=click.Path(file_okay=False), help="Run folder "
+              "(default runs/drive/<arch>).")
+@click.option("--resume", is_flag=True, help="Continue the run in --out bit for bit.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def train(data, config_path, backbone, weights, steps, seed, test, val, device, threads,
+          skip_missing, overrides, arch, feedback, out, resume, quiet) -> None:
+    """Train one chapter-5 model with truncated BPTT (N x M windows, loss eq. 5.1)."""
+    from roadsight.drive.train import train as run_train
+
+    if resume and out and (Path(out) / "config.yaml").is_file() and not config_path:
+        config_path = str(Path(out) / "config.yaml")
+    config = _config(config_path, overrides, data=data, backbone=backbone, weights=weights,
+                     steps=steps, seed=seed, test=test, val=val, device=device,
+                     threads=threads, skip_missing=skip_missing, arch=arch, feedback=feedback)
+    name = config.model.arch + (f"-{config.model.feedback}" if config.model.arch in
+                                ("l2fb", "l2fbskip") else "")
+    run_dir = Path(out) if out else Path("runs/drive") / name
+    result = run_train(config, run_dir, resume=resume, progress=not quiet)
+    click.echo(f"run: {run_dir}  (last: {result.fit.last_path})")
+    if result.test is not None:
+        s, z = result.test.steering, result.test.zero
+        click.echo(f"test ({result.test.frames} frames, steering in {s.unit}): MAE {s.mae:.4f} "
+                   f"Std {s.std:.4f} RMSE {s.rmse:.4f}  | always-0 MAE {z.mae:.4f}")
+
+
+@group.command(context_settings=CONTEXT)
+@click.option("--model", "models", multiple=True, required=True,
+              type=click.Path(exists=True, dir_okay=False),
+              help="Checkpoint(s) (.pt); repeat for one table row per model.")
+@click.option("--data", required=True, type=click.Path(exists=True),
+              help="Log to evaluate: driving_log.csv, interpolated.csv or its folder.")
+@click.option("--last", type=float, default=1.0, show_default=True,
+              help="Evaluate only the last fraction of rows (0.2 = the default test block).")
+@click.option("--skip-missing", is_flag=True, help="Drop rows whose images are missing.")
+@click.option("--json", "json_out", type=click.Path(dir_okay=False),
+              help="Write the scores as JSON (a list with one entry per model).")
+@click.option("--plot", type=click.Path(file_okay=False),
+              help="Folder for predicted-vs-true steering plots (Fig. 5.12), one PNG per model.")
+def val(models, data, last, skip_missing, json_out, plot) -> None:
+    """Open-loop MAE, Std and RMSE (eqs 5.2-5.4) on every frame, feeding back own outputs."""
+    from roadsight import load
+    from roadsight.core.atomic import atomic_write_text
+    from roadsight.core.checkpoint import load_checkpoint
+    from roadsight.datasets.steering import FrameStore
+    from roadsight.drive.compare import TableRow, format_table
+    from roadsight.drive.evaluate import evaluate_open_loop
+    from roadsight.drive.models import TABLE_ROWS
+    from roadsight.formats.udacity import read_steering_log
+
+    if not 0 < last <= 1:
+        raise RoadsightError(f"--last {last}: must be in (0, 1]")
+    log = read_steering_log(data, skip_missing=skip_missing)
+    log = log[round(len(log) * (1 - last)):]
+    rows, payload = [], []
+    for path in models:
+        model = load(path)
+        config = load_checkpoint(path, "drive")["config"]
+        store = FrameStore(tuple(config["sequences"]["frame_size"]), cache=False)
+        result = evaluate_open_loop(model, log, store, progress=True)
+        arch, fb = config["model"]["arch"], config["model"]["feedback"]
+        doc = next(((r[0], r[3], r[4]) for r in TABLE_ROWS
+                    if r[1] == arch and (r[2] == fb or arch == "l1" or r[2] is None)),
+                   (arch, None, None))
+        rows.append(TableRow(f"{doc[0]}", result, doc[1], doc[2]))
+        payload.append({"model": str(path), "architecture": doc[0], **result.to_json_dict()})
+        if plot:
+            from roadsight.drive.plots import plot_steering_over_time
+
+            plot_steering_over_time(Path(plot) / f"{Path(path).parent.parent.name}.png",
+                                    result, title=f"{doc[0]} ({Path(path).name})")
+    click.echo(format_table(rows))
+    if json_out:
+        atomic_write_text(json_out, json.dumps(payload if len(payload) > 1 else payload[0],
+                                               indent=2) + "\n")
+
+
+group.add_command(val, "eval")
+
+
+@group.command(context_settings=CONTEXT)
+@_common_train_options
+@click.option("--out", type=click.Path(file_okay=False), default="runs/drive/compare",
+              show_default=True, help="Folder for the seven runs and table.txt / table.json.")
+@click.option("--rows", help="Comma-separated subset of rows, e.g. 'Base CNN,L2 Fb Skip GT'.")
+@click.option("--quiet", is_flag=True, help="No progress bars.")
+def compare(data, config_path, backbone, weights, steps, seed, test, val, device, threads,
+            skip_missing, overrides, out, rows, quiet) -> None:
+    """Train and score all seven rows of Table 5.1 with the same budget, seed and test block."""
+    from roadsight.drive.compare import compare as run_compare
+    from roadsight.drive.compare import format_table
+
+    config = _config(config_path, overrides, data=data, backbone=backbone, weights=weights,
+                     steps=steps, seed=seed, test=test, val=val, device=device,
+                     threads=threads, skip_missing=skip_missing)
+    if not config.test:
+        raise RoadsightError("compare needs a held-out block: --test must be > 0")
+    chosen = [r.strip() for r in rows.split(",")] if rows else None
+    table = run_compare(config, out, chosen, progress=not quiet)
+    click.echo(format_table(table))
+    click.echo(f"written: {Path(out) / 'table.txt'}")
+
+
+@group.command(context_settings=CONTEXT)
+@click.option("--model", "model_path", required=True, type=click.Path(exists=True, dir_okay=False),
+              help="Trained checkpoint (.pt) that steers the car.")
+@click.option("--host", default="127.0.0.1", show_default=True,
+              help="Address to bind; loopback unless you mean to expose it.")
+@click.option("--port", type=int, default=4567, show_default=True,
+              help="The simulator connects to port 4567.")
+@click.option("--speed", type=float, default=9.0, show_default=True,
+              help="Set speed (mph) held by the PI controller.")
+@click.option("--throttle", type=click.Choice(["pi", "model"]), default="pi", show_default=True,
+              help="Throttle from the PI speed loop or from the model's throttle output.")
+@click.option("--record", type=click.Path(file_okay=False),
+              help="Save every received frame and the commands as a driving log in this folder.")
+@click.option("--max-messages", type=int, help="Stop after this many telemetry messages.")
+@click.option("--timeout", "timeout_s", type=float, help="Stop after this many seconds.")
+def serve(model_path, host, port, speed, throttle, record, max_messages, timeout_s) -> None:
+    """Serve the Udacity simulator's autonomous mode (socket.io, Engine.IO 3)."""
+    import logging
+
+    from roadsight import load
+    from roadsight.drive.serve import serve as run_serve
+
+    logging.basicConfig(level=logging.INFO, format="%(asctime)s %(message)s")
+    for chatty in ("socketio", "engineio", "socketio.server", "engineio.server"):
+        logging.getLogger(chatty).setLevel(logging.WARNING)  # they log every frame in full
+    model = load(model_path)
+    click.echo(f"serving {model_path} on {host}:{port} (Ctrl-C to stop)", err=True)
+    driver = run_serve(model, host=host, port=port, set_speed=speed, throttle=throttle,
+                       record_dir=record, max_messages=max_messages, timeout_s=timeout_s)
+    click.echo(f"answered {driver.answered} telemetry messages, rejected {driver.rejected}")
+
+
+@group.group(context_settings=CONTEXT)
+def carracing() -> None:
+    """Closed loop in gymnasium CarRacing-v3: collect demonstrations, train, evaluate."""
+
+
+@carracing.command(context_settings=CONTEXT)
+@click.option("--out", required=True, type=click.Path(file_okay=False),
+              help="Folder for driving_log.csv and IMG/ (the Udacity log format).")
+@click.option("--seeds", default="0-9", show_default=True, help="Training tracks, e.g. 0-9.")
+@click.option("--steps", type=int, default=1000, show_default=True, help="Steps per track.")
+@click.option("--recovery", type=float, default=0.02, show_default=True,
+              help="Per-step chance of a steering perturbation (recovery data).")
+@click.option("--seed", type=int, default=0, show_default=True, help="Perturbation seed.")
+def collect(out, seeds, steps, recovery, seed) -> None:
+    """Record a pure-pursuit expert's demonstrations (with recovery data)."""
+    from roadsight.drive.carracing import collect as run_collect
+    from roadsight.drive.carracing import parse_seeds, summarize
+
+    stats = run_collect(out, parse_seeds(seeds), steps=steps, recovery=recovery, seed=seed)
+    click.echo(json.dumps({"expert_with_perturbations": summarize(stats)}, indent=2))
+
+
+@carracing.command(name="train", context_settings=CONTEXT)
+@click.option("--data", required=True, type=click.Path(exists=True),
+              help="Folder written by 'carracing collect'.")
+@click.option("--arch", default="l2-fb-skip-gt", show_default=True,
+              help="Any architecture of 'drive train'.")
+@click.option("--steps", type=int, help="Optimizer steps.")
+@click.option("--seed", type=int, help="Seed.")
+@click.option("--threads", type=int, help="torch CPU threads.")
+@click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
+              help="Override any config field.")
+@click.option("--out", type=click.Path(file_okay=False), help="Run folder.")
+@click.option("--quiet", is_flag=True, help="No progress bar.")
+def carracing_train(data, arch, steps, seed, threads, overrides, out, quiet) -> None:
+    """Train on CarRacing frames (96x96, status bar cropped; configs/drive/carracing.yaml)."""
+    import dataclasses
+
+    from roadsight.core.config import apply_overrides
+    from roadsight.drive.carracing import default_config
+    from roadsight.drive.models import parse_arch
+    from roadsight.drive.train import train as run_train
+
+    config = default_config()
+    arch_name, feedback = parse_arch(arch)
+    config = dataclasses.replace(
+        config, data=data, model=dataclasses.replace(config.model, arch=arch_name,
+                                                     feedback=feedback),
+        seed=config.seed if seed is None else seed, threads=threads,
+        loop=config.loop if steps is None else dataclasses.replace(config.loop, steps=steps))
+    config = apply_overrides(config, list(overrides))
+    run_dir = Path(out) if out else Path("runs/drive/carracing") / arch
+    result = run_train(config, run_dir, progress=not quiet)
+    click.echo(f"run: {run_dir}")
+    if result.test is not None:
+        s = result.test.steering
+        click.echo(f"open-loop test: steering MAE {s.mae:.4f} Std {s.std:.4f} RMSE {s.rmse:.4f}")
+
+
+@carracing.command(name="eval", context_settings=CONTEXT)
+@click.option("--model", "model_path", type=click.Path(exists=True, dir_okay=False),
+              help="Checkpoint to drive with (pixels only).")
+@click.option("--expert", is_flag=True, help="Drive the privileged expert instead.")
+@click.option("--seeds", default="1000-1019", show_default=True, help="Held-out tracks.")
+@click.option("--limit", type=int, default=1000, show_default=True,
+              help="The registered time limit at which return and completion are reported.")
+@click.option("--max-steps", type=int, default=2000, show_default=True,
+              help="Drive on to this many steps for the second completion figure.")
+@click.option("--video", type=click.Path(dir_okay=False), help="GIF of the first episode.")
+@click.option("--json", "json_out", type=click.Path(dir_okay=False), help="Write scores.")
+def carracing_eval(model_path, expert, seeds, limit, max_steps, video, json_out) -> None:
+    """Closed-loop scores on held-out tracks: return, completion, laps, autonomy, smoothness."""
+    from tqdm import tqdm
+
+    from roadsight.core.atomic import atomic_write_text
+    from roadsight.drive.carracing import (
+        PurePursuitExpert,
+        drive_episode,
+        make_env,
+        model_policy,
+        parse_seeds,
+        save_gif,
+        summarize,
+    )
+
+    if expert == bool(model_path):
+        raise RoadsightError("give exactly one of --model PATH or --expert")
+    if expert:
+        teacher = PurePursuitExpert()
+        policy, reset = (lambda obs, env: teacher.action(env)), (lambda: None)
+    else:
+        from roadsight import load
+
+        model = load(model_path)
+        policy, reset = model_policy(model), model.reset
+    env = make_env(max_steps=max_steps + 60)
+    stats = []
+    for i, seed in enumerate(tqdm(parse_seeds(seeds), desc="episodes", leave=False)):
+        reset()
+        stats.append(drive_episode(env, seed, policy, limit=limit, max_steps=max_steps,
+                                   keep_frames=bool(video) and i == 0))
+    env.close()
+    if video:
+        save_gif(video, stats[0].frames)
+    summary = summarize(stats)
+    per_episode = [{k: v for k, v in vars(s).items() if k != "frames"} | {
+        "autonomy": s.autonomy} for s in stats]
+    click.echo(json.dumps(summary, indent=2))
+    if json_out:
+        atomic_write_text(json_out, json.dumps({"summary": summary, "episodes": per_episode},
+                                               indent=2) + "\n")
+
+
+@group.command(name="closed-loop", context_settings=CONTEXT)
+@click.option("--model", "model_path", type=click.Path(exists=True, dir_okay=False),
+              help="Checkpoint trained on synthetic-world recordings.")
+@click.option("--expert", is_flag=True, help="Drive the world's pure-pursuit teacher instead.")
+@click.option("--seeds", default="900-901", show_default=True,
+              help="Unseen roads (synthetic-world seeds not used for recording).")
+@click.option("--steps", type=int, default=300, show_default=True,
+              help="Steps per road (0.1 s each).")
+@click.option("--speed", type=float, default=15.0, show_default=True, help="Set speed (mph).")
+@click.option("--json", "json_out", type=click.Path(dir_okay=False), help="Write scores.")
+def closed_loop(model_path, expert, seeds, steps, speed, json_out) -> None:
+    """Lane keeping in the synthetic world: departures per km and mean |lateral offset|."""
+    from roadsight.core.atomic import atomic_write_text
+    from roadsight.drive.carracing import parse_seeds
+    from roadsight.drive.synth_loop import drive_lane, expert_driver, model_driver
+
+    if expert == bool(model_path):
+        raise RoadsightError("give exactly one of --model PATH or --expert")
+    if expert:
+        driver = expert_driver()
+    else:
+        from roadsight import load
+
+        driver = model_driver(load(model_path))
+    results = [drive_lane(seed, *driver, steps=steps, speed_mph=speed, progress=True)
+               for seed in parse_seeds(seeds)]
+    km = sum(r.distance_m for r in results) / 1000
+    summary = {"roads": len(results), "km": km,
+               "departures_per_km": sum(r.departures for r in results) / max(km, 1e-9),
+               "mean_abs_offset_m": sum(r.mean_abs_offset_m for r in results) / len(results),
+               "roads_detail": [r.to_json_dict() for r in results]}
+    click.echo(json.dumps(summary, indent=2))
+    if json_out:
+        atomic_write_text(json_out, json.dumps(summary, indent=2) + "\n")
+
+
+@group.command(context_settings=CONTEXT)
+@click.option("--backbone", "backbones", multiple=True, default=("sim", "pilotnet"),
+              show_default=True, type=click.Choice(["sim", "pilotnet", "vgg16"]),
+              help="Backbones to time (repeat the option).")
+@click.option("--repeats", type=int, default=200, show_default=True, help="step() calls timed.")
+@click.option("--threads", type=int, default=1, show_default=True, help="torch CPU threads.")
+def bench(backbones, repeats, threads) -> None:
+    """Per-frame step() latency of every architecture and backbone, and training frames/s."""
+    from roadsight.drive.bench import bench_drive, format_speed
+
+    click.echo(format_speed(bench_drive(tuple(backbones), repeats, threads=threads), threads))
+
+
+@group.command(context_settings=CONTEXT)
+@click.option("--model", "model_path", required=True,
+              type=click.Path(exists=True, dir_okay=False), help="Checkpoint (.pt).")
+@click.option("--data", required=True, type=click.Path(exists=True),
+              help="Log whose centre frames to drive through.")
+@click.option("--out", required=True, type=click.Path(dir_okay=False),
+              help="Animated GIF to write.")
+@click.option("--last", type=float, default=0.2, show_default=True,
+              help="Use the last fraction of rows (the default test block).")
+@click.option("--max-frames", type=int, default=300, show_default=True,
+              help="At most this many frames (from the start of that block).")
+def predict(model_path, data, out, last, max_frames) -> None:
+    """Comparison video: frames with true and predicted steering and a running plot."""
+    from roadsight import load
+    from roadsight.core.checkpoint import load_checkpoint
+    from roadsight.datasets.steering import FrameStore
+    from roadsight.drive.evaluate import evaluate_open_loop
+    from roadsight.drive.overlay import write_comparison_gif
+    from roadsight.formats.udacity import read_camera_image, read_steering_log
+
+    if not 0 < last <= 1:
+        raise RoadsightError(f"--last {last}: must be in (0, 1]")
+    log = read_steering_log(data)
+    log = log[round(len(log) * (1 - last)):][:max_frames]
+    model = load(model_path)
+    size = tuple(load_checkpoint(model_path, "drive")["config"]["sequences"]["frame_size"])
+    result = evaluate_open_loop(model, log, FrameStore(size, cache=False))
+    frames = [read_camera_image(p) for p in log.center]
+    write_comparison_gif(out, frames, result.truth[:, 0], result.predicted[:, 0])
+    click.echo(f"wrote {out} ({len(frames)} frames; steering MAE {result.steering.mae:.4f})")

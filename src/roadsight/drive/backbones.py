@@ -1,0 +1,178 @@
+"""Per-frame feature extractors for the steering models (chapter 5).
+
+Every backbone takes float ``(B, 3, H, W)`` RGB in [0, 1] of any size, crops the sky and the
+bonnet (fractions of the height: a documented choice, the document resizes whole frames),
+resizes to its own input, normalizes, and returns ``(B, out_features)``.
+
+- ``sim``: the document's simulator CNN (Fig. 5.10): 16x32 input (configurable); conv 8@3x3,
+  ReLU, max-pool 2x2; the same again; dropout 0.2; FC 50. (Padding 1 keeps 4x8 maps before
+  the FC: the figure does not say.)
+- ``vgg16``: ImageNet VGG16 up to its first fully connected layer (4096-d after ReLU), frozen
+  (section 5.3: "only the parameters in the LSTM layer are updated").
+- ``pilotnet``: NVIDIA PilotNet (2016): 66x200 YUV; conv 24, 36, 48 (5x5, stride 2), 64, 64
+  (3x3); FC 100, 50, 10: the well-known baseline. Its final FC 1 is the Base head.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+import torch.nn.functional as F
+from torch import nn
+
+from roadsight.core.errors import RoadsightError
+
+BACKBONES = ("sim", "vgg16", "pilotnet")
+VGG16_FILE = "vgg16-397923af.pth"  # torchvision's IMAGENET1K_V1 file name in the torch cache
+
+
+@dataclass
+class BackboneConfig:
+    """Which feature extractor, how frames are cropped, and where its weights come from."""
+
+    name: str = "sim"
+    crop_top: float = 0.35  # fraction of rows dropped at the top (sky, trees)
+    crop_bottom: float = 0.15  # fraction dropped at the bottom (bonnet)
+    dropout: float = 0.2  # simulator CNN only (Fig. 5.10)
+    features: int = 50  # simulator CNN only: FC size (Fig. 5.10)
+    input_size: tuple[int, int] = (16, 32)  # simulator CNN only: (H, W) after the crop
+    weights: str | None = None  # vgg16: "imagenet", a state-dict PATH, or None (random)
+
+
+class _Cropped(nn.Module):
+    """Crop rows, resize to ``size`` with antialiasing."""
+
+    def __init__(self, config: BackboneConfig, size: tuple[int, int]) -> None:
+        super().__init__()
+        if not 0 <= config.crop_top < 1 or not 0 <= config.crop_bottom < 1 \
+                or config.crop_top + config.crop_bottom >= 1:
+            raise RoadsightError(f"crop_top={config.crop_top} and crop_bottom="
+                                 f"{config.crop_bottom} must be fractions leaving some rows")
+        self.crop = (config.crop_top, config.crop_bottom)
+        self.size = size
+
+    def crop_resize(self, x: torch.Tensor) -> torch.Tensor:
+        h = x.shape[-2]
+        top, bottom = round(h * self.crop[0]), h - round(h * self.crop[1])
+        x = x[..., top:bottom, :]
+        if tuple(x.shape[-2:]) != self.size:
+            x = F.interpolate(x, size=self.size, mode="bilinear", align_corners=False,
+                              antialias=True)
+        return x
+
+
+class SimulatorCNN(_Cropped):
+    """Fig. 5.10. Input ``(B, 3, H, W)`` in [0, 1]; output ``(B, features)`` (linear FC 50)."""
+
+    def __init__(self, config: BackboneConfig) -> None:
+        h, w = config.input_size
+        if h % 4 or w % 4:
+            raise RoadsightError(f"input_size {config.input_size}: both sides must be "
+                                 "multiples of 4 (two 2x2 poolings)")
+        super().__init__(config, (h, w))
+        self.body = nn.Sequential(
+            nn.Conv2d(3, 8, 3, padding=1), nn.ReLU(), nn.MaxPool2d(2),  # (B, 8, 8, 16)
+            nn.Conv2d(8, 8, 3, padding=1), nn.ReLU(), nn.MaxPool2d(2),  # (B, 8, 4, 8)
+            nn.Dropout(config.dropout), nn.Flatten(),
+            nn.Linear(8 * (h // 4) * (w // 4), config.features),
+        )
+        self.out_features = config.features
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        return self.body(self.crop_resize(x) - 0.5)
+
+
+class PilotNet(_Cropped):
+    """NVIDIA PilotNet without its last FC; output the 10-d layer (after ELU)."""
+
+    # BT.601 RGB -> YUV, the colour space PilotNet was trained in.
+    _YUV = ((0.299, 0.587, 0.114), (-0.14713, -0.28886, 0.436), (0.615, -0.51499, -0.10001))
+
+    def __init__(self, config: BackboneConfig) -> None:
+        super().__init__(config, (66, 200))
+        self.register_buffer("yuv", torch.tensor(self._YUV), persistent=False)
+        act = nn.ELU
+        self.body = nn.Sequential(
+            nn.Conv2d(3, 24, 5, stride=2), act(), nn.Conv2d(24, 36, 5, stride=2), act(),
+            nn.Conv2d(36, 48, 5, stride=2), act(), nn.Conv2d(48, 64, 3), act(),
+            nn.Conv2d(64, 64, 3), act(), nn.Flatten(),  # (B, 64 * 1 * 18)
+            nn.Linear(64 * 18, 100), act(), nn.Linear(100, 50), act(), nn.Linear(50, 10), act(),
+        )
+        self.out_features = 10
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = self.crop_resize(x)
+        yuv = torch.einsum("ij,bjhw->bihw", self.yuv, x)
+        return self.body(yuv * 2.0 - torch.tensor([1.0, 0.0, 0.0], device=x.device)[:, None, None])
+
+
+class VGG16Fc1(_Cropped):
+    """Frozen ImageNet VGG16 up to fc1 (4096-d, after ReLU), always in eval mode."""
+
+    _MEAN = (0.485, 0.456, 0.406)
+    _STD = (0.229, 0.224, 0.225)
+
+    def __init__(self, config: BackboneConfig) -> None:
+        super().__init__(config, (224, 224))
+        from torchvision.models import vgg16
+
+        state = vgg16_state_dict(config.weights) if config.weights is not None else None
+        net = vgg16(weights=None)
+        if state is not None:
+            try:
+                net.load_state_dict(state)
+            except (RuntimeError, TypeError) as problem:
+                raise RoadsightError(f"--weights {config.weights}: not a torchvision vgg16 "
+                                     f"state dict ({str(problem).splitlines()[0]})") from None
+        self.features = net.features
+        self.avgpool = net.avgpool
+        self.fc1 = net.classifier[0]
+        self.register_buffer("mean", torch.tensor(self._MEAN)[:, None, None], persistent=False)
+        self.register_buffer("std", torch.tensor(self._STD)[:, None, None], persistent=False)
+        for p in self.parameters():
+            p.requires_grad_(False)
+        self.out_features = 4096
+
+    def train(self, mode: bool = True) -> VGG16Fc1:
+        # Frozen: batch statistics or dropout must never change with the head's mode.
+        return super().train(False)
+
+    def forward(self, x: torch.Tensor) -> torch.Tensor:
+        x = (self.crop_resize(x) - self.mean) / self.std
+        x = torch.flatten(self.avgpool(self.features(x)), 1)
+        return F.relu(self.fc1(x))
+
+
+def vgg16_state_dict(weights: str) -> dict[str, torch.Tensor]:
+    """ImageNet VGG16 weights from torchvision's cache/download, or from a file."""
+    if weights != "imagenet":
+        path = Path(weights)
+        if not path.is_file():
+            raise RoadsightError(f"--weights {weights}: no such file (expected a torchvision "
+                                 "vgg16 state dict, e.g. " + VGG16_FILE + ")")
+        try:
+            return torch.load(path, map_location="cpu", weights_only=True)
+        except Exception as problem:  # torch raises many types for a bad file
+            raise RoadsightError(f"--weights {weights}: not a loadable state dict "
+                                 f"({type(problem).__name__})") from None
+    from torchvision.models import VGG16_Weights
+
+    try:
+        return VGG16_Weights.IMAGENET1K_V1.get_state_dict(progress=False)
+    except Exception as problem:  # URLError, OSError, ...: offline
+        cache = Path(torch.hub.get_dir()) / "checkpoints" / VGG16_FILE
+        raise RoadsightError(f"ImageNet VGG16 weights are not available ({type(problem).__name__}"
+                             f"): place {VGG16_FILE} at {cache} or pass --weights PATH") from None
+
+
+def build_backbone(config: BackboneConfig) -> nn.Module:
+    """The backbone named by ``config.name`` (one of ``BACKBONES``)."""
+    if config.name == "sim":
+        return SimulatorCNN(config)
+    if config.name == "pilotnet":
+        return PilotNet(config)
+    if config.name == "vgg16":
+        return VGG16Fc1(config)
+    raise RoadsightError(f"unknown backbone {config.name!r}; choose one of {', '.join(BACKBONES)}")

@@ -1,0 +1,39 @@
+"""The resolved configuration of one steering run (saved in ``config.yaml`` and checkpoints)."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+
+from roadsight.core.trainer import LoopConfig
+from roadsight.datasets.steering import SequenceConfig
+from roadsight.drive.models import ModelConfig
+
+
+@dataclass
+class OptimConfig:
+    """Mini-batch SGD (section 5.3) or Adam (the default: faster on a CPU budget)."""
+
+    name: str = "adam"  # "adam" or "sgd"
+    lr: float = 1e-3
+    momentum: float = 0.9  # sgd only
+    weight_decay: float = 0.0
+
+
+@dataclass
+class DriveConfig:
+    """Everything that decides a steering run; defaults train a good simulator model."""
+
+    seed: int = 0
+    data: str = ""  # driving_log.csv, interpolated.csv, or a folder holding one
+    skip_missing: bool = False
+    val: float = 0.0  # fraction of rows (time-ordered, before the test block) for validation
+    test: float = 0.2  # last fraction of rows, held out
+    device: str = "cpu"
+    threads: int | None = None  # torch CPU threads (None: torch's default)
+    loss: str = "mse"  # "mse" = eq. 5.1; "l1" = absolute errors (what MAE rewards)
+    sequences: SequenceConfig = dataclasses.field(default_factory=SequenceConfig)
+    model: ModelConfig = dataclasses.field(default_factory=ModelConfig)
+    optim: OptimConfig = dataclasses.field(default_factory=OptimConfig)
+    loop: LoopConfig = dataclasses.field(
+        default_factory=lambda: LoopConfig(steps=3000, log_every=50, checkpoint_every=500))

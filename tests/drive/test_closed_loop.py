@@ -1,0 +1,79 @@
+"""Closed loop: the CarRacing harness and the synthetic-world lane keeping measure driving."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from roadsight.core.config import config_to_dict, load_config
+from roadsight.core.errors import RoadsightError
+from roadsight.drive.config import DriveConfig
+from roadsight.drive.models import ModelConfig, build_model
+
+CONFIGS = Path(__file__).resolve().parents[2] / "configs" / "drive"
+
+
+def test_carracing_preset_matches_the_code_defaults() -> None:
+    from roadsight.drive.carracing import default_config
+
+    assert config_to_dict(load_config(DriveConfig, CONFIGS / "carracing.yaml")) == \
+        config_to_dict(default_config())
+
+
+@pytest.mark.parametrize("name", ["sim.yaml", "real_road.yaml", "carracing.yaml"])
+def test_presets_load(name: str) -> None:
+    config = load_config(DriveConfig, CONFIGS / name)
+    assert config.sequences.sequences == 4 and config.sequences.frames == 10
+
+
+def test_seed_ranges() -> None:
+    from roadsight.drive.carracing import parse_seeds
+
+    assert parse_seeds("1000-1003,7") == [1000, 1001, 1002, 1003, 7]
+    with pytest.raises(RoadsightError):
+        parse_seeds("a-b")
+
+
+def test_cross_track_error_of_a_square_track() -> None:
+    from roadsight.drive.carracing import cross_track_error
+
+    square = np.array([[0.0, 0.0], [10.0, 0.0], [10.0, 10.0], [0.0, 10.0]])
+    distance, index = cross_track_error(square, np.array([5.0, 2.0]))
+    assert distance == pytest.approx(2.0) and index == 0
+
+
+def test_expert_stays_on_the_carracing_track_and_collects_a_log(tmp_path: Path) -> None:
+    from roadsight.drive.carracing import collect
+    from roadsight.formats.udacity import read_driving_log
+
+    stats = collect(tmp_path, seeds=[3], steps=60, recovery=0.0, progress=False)
+    assert stats[0].off_road_events == 0 and stats[0].completion > 0.02
+    log = read_driving_log(tmp_path / "driving_log.csv")
+    assert len(log) == 60 and log.n_recordings == 1
+    assert np.abs(log.steering).max() <= 1 and log.steering.std() > 0
+
+
+@pytest.mark.slow
+def test_model_drives_carracing_from_pixels() -> None:
+    from roadsight.drive.carracing import default_config, drive_episode, make_env, model_policy
+    from roadsight.drive.train import resolve_config
+
+    model = build_model(resolve_config(default_config()).model).eval()
+    env = make_env(max_steps=200)
+    stats = drive_episode(env, 1000, model_policy(model), limit=40, max_steps=40)
+    env.close()
+    assert stats.steps == 40 and np.isfinite(stats.return_at_limit)
+    assert 0 <= stats.autonomy <= 100
+
+
+def test_world_expert_keeps_its_lane_and_a_model_runs_in_closed_loop() -> None:
+    from roadsight.drive.synth_loop import drive_lane, expert_driver, model_driver
+
+    expert = drive_lane(901, *expert_driver(), steps=15)
+    assert expert.departures == 0 and expert.mean_abs_offset_m < 0.5
+    assert expert.distance_m == pytest.approx(15 * 0.1 * 15 * 0.44704, rel=0.2)
+    model = build_model(ModelConfig(hidden=8)).eval()
+    run = drive_lane(901, *model_driver(model), steps=5)
+    assert run.steps == 5 and np.isfinite(run.mean_abs_offset_m)

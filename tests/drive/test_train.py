@@ -1,0 +1,167 @@
+"""Training through the shared loop: loss goes down on the real recording, resume is exact,
+and the CLI trains, evaluates and compares."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from datetime import datetime, timedelta
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+from PIL import Image
+
+from roadsight.cli.main import main
+from roadsight.core.checkpoint import load_checkpoint
+from roadsight.core.seeding import seed_everything
+from roadsight.core.trainer import LoopConfig
+from roadsight.datasets.steering import SequenceConfig, SteeringSequences, time_split
+from roadsight.drive.config import DriveConfig, OptimConfig
+from roadsight.drive.models import ModelConfig, build_model
+from roadsight.drive.train import make_loss_at, resolve_config, train
+from roadsight.formats.udacity import (
+    DrivingLogRow,
+    read_driving_log,
+    udacity_image_name,
+    write_driving_log,
+)
+
+
+@pytest.fixture(autouse=True)
+def one_thread():
+    """Tiny models: threads only add overhead, and the test machine's cores are shared."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)
+
+
+@pytest.fixture(scope="module")
+def tiny_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """60 frames: a bright bar whose position is the steering label, on all three cameras."""
+    folder = tmp_path_factory.mktemp("tiny")
+    (folder / "IMG").mkdir()
+    rng = np.random.default_rng(0)
+    rows = []
+    for i in range(60):
+        when = datetime(2021, 5, 1, 9, 0, 0) + timedelta(seconds=0.1 * i)
+        steering = float(np.sin(i / 6))
+        names = []
+        for cam in ("center", "left", "right"):
+            pixels = rng.integers(0, 40, (40, 80, 3), dtype=np.uint8)
+            column = int(40 + 30 * steering)
+            pixels[14:34, column - 3:column + 3] = 255
+            name = udacity_image_name(cam, when)
+            Image.fromarray(pixels).save(folder / "IMG" / name, quality=95)
+            names.append(f"IMG/{name}")
+        rows.append(DrivingLogRow(*names, steering, 0.3, 0.0, 15.0))
+    write_driving_log(folder / "driving_log.csv", rows)
+    return folder / "driving_log.csv"
+
+
+def small_config(data: Path, steps: int, **model) -> DriveConfig:
+    return DriveConfig(data=str(data), test=0.2, seed=3,
+                       sequences=SequenceConfig(sequences=2, frames=5),
+                       model=ModelConfig(hidden=8, **model),
+                       loop=LoopConfig(steps=steps, log_every=2, checkpoint_every=3))
+
+
+def test_short_training_reduces_loss_on_the_real_lake_recording(shared_data: Path,
+                                                                tmp_path: Path) -> None:
+    lake = read_driving_log(shared_data / "udacity_sim/lake/driving_log.csv")
+    write_driving_log(tmp_path / "subsample.csv", lake[:600].rows())  # absolute image paths
+    config = resolve_config(DriveConfig(
+        data=str(tmp_path / "subsample.csv"), test=0.0, seed=0,
+        model=ModelConfig(arch="base"), optim=OptimConfig(lr=3e-3),
+        loop=LoopConfig(steps=100, log_every=10, checkpoint_every=1000)))
+    held = SteeringSequences(read_driving_log(tmp_path / "subsample.csv"), config.sequences,
+                             seed=123)
+    loss_at = make_loss_at(torch.device("cpu"))
+
+    def held_loss(model) -> float:
+        model.eval()
+        with torch.no_grad():
+            return float(np.mean([loss_at(model, held.batch_at(s))["loss"] for s in range(8)]))
+
+    seed_everything(config.seed)
+    before = held_loss(build_model(config.model))
+    result = train(config, tmp_path / "run", progress=False)
+    after = held_loss(result.model)
+    assert after < 0.9 * before
+
+
+def test_resume_continues_bit_for_bit(tiny_log: Path, tmp_path: Path) -> None:
+    config = small_config(tiny_log, steps=6, arch="l2fb", feedback="pre")
+    straight = train(config, tmp_path / "straight", progress=False)
+    train(dataclasses.replace(config, loop=dataclasses.replace(config.loop, steps=3)),
+          tmp_path / "split", progress=False)
+    resumed = train(config, tmp_path / "split", resume=True, progress=False)
+    a = load_checkpoint(straight.fit.last_path)["model"]
+    b = load_checkpoint(resumed.fit.last_path)["model"]
+    assert a.keys() == b.keys()
+    for key in a:
+        torch.testing.assert_close(a[key], b[key], rtol=0, atol=0)
+    assert resumed.test.steering.mae == straight.test.steering.mae
+
+
+def test_frozen_vgg16_without_weights_is_refused(tiny_log: Path) -> None:
+    config = small_config(tiny_log, steps=1)
+    config = dataclasses.replace(config, model=dataclasses.replace(
+        config.model, backbone=dataclasses.replace(config.model.backbone, name="vgg16")))
+    with pytest.raises(Exception, match="--weights PATH"):
+        resolve_config(config)
+
+
+def test_cli_train_then_eval_writes_json(tiny_log: Path, tmp_path: Path, capsys) -> None:
+    run = tmp_path / "run"
+    with pytest.raises(SystemExit) as stop:
+        main(["drive", "train", "--data", str(tiny_log), "--arch", "l2-fb-skip-gt",
+              "--steps", "4", "--out", str(run), "--quiet", "--set", "sequences.frames=5",
+              "--set", "model.hidden=8"])
+    assert stop.value.code == 0
+    assert "test (12 frames" in capsys.readouterr().out
+    assert (run / "steering_histogram.png").is_file() and (run / "test_steering.png").is_file()
+    saved = load_checkpoint(run / "checkpoints/last.pt", "drive")["config"]
+    assert saved["model"]["arch"] == "l2fbskip" and saved["model"]["feedback"] == "gt"
+    out = tmp_path / "scores.json"
+    with pytest.raises(SystemExit) as stop:
+        main(["drive", "eval", "--model", str(run / "checkpoints/last.pt"), "--data",
+              str(tiny_log), "--json", str(out), "--plot", str(tmp_path / "plots")])
+    assert stop.value.code == 0
+    scores = json.loads(out.read_text())
+    assert scores["frames"] == 60 and set(scores["steering"]) >= {"mae", "std", "rmse"}
+    assert "L2 Fb Skip GT" in capsys.readouterr().out
+    assert list((tmp_path / "plots").glob("*.png"))
+    with pytest.raises(SystemExit) as stop:
+        main(["drive", "predict", "--model", str(run / "checkpoints/last.pt"), "--data",
+              str(tiny_log), "--out", str(tmp_path / "video.gif"), "--max-frames", "5"])
+    assert stop.value.code == 0
+    video = Image.open(tmp_path / "video.gif")
+    assert video.n_frames == 5 and video.size == (80, 40 + 60)
+
+
+def test_cli_rejects_feedback_for_base(tiny_log: Path, tmp_path: Path, capsys) -> None:
+    with pytest.raises(SystemExit) as stop:
+        main(["drive", "train", "--data", str(tiny_log), "--arch", "base", "--feedback", "gt",
+              "--steps", "1", "--out", str(tmp_path / "r")])
+    assert stop.value.code == 2
+    assert "--feedback is only for l2fb and l2fbskip" in capsys.readouterr().err
+
+
+def test_compare_writes_one_row_per_architecture(tiny_log: Path, tmp_path: Path) -> None:
+    with pytest.raises(SystemExit) as stop:
+        main(["drive", "compare", "--data", str(tiny_log), "--steps", "2", "--out",
+              str(tmp_path), "--quiet", "--rows", "Base CNN,L2 Fb Skip PRE",
+              "--set", "sequences.frames=5", "--set", "model.hidden=8"])
+    assert stop.value.code == 0
+    table = json.loads((tmp_path / "table.json").read_text())
+    assert [r["architecture"] for r in table] == ["Base CNN", "L2 Fb Skip PRE"]
+    assert table[0]["doc_mae"] == 0.036
+    assert "always-0 predictor" in (tmp_path / "table.txt").read_text()
+
+
+def test_split_keeps_test_block_after_training_block(tiny_log: Path) -> None:
+    train_log, _, test_log = time_split(read_driving_log(tiny_log), 0.0, 0.2)
+    assert len(train_log) == 48 and len(test_log) == 12

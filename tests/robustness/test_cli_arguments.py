@@ -1,0 +1,217 @@
+"""Bad command lines: every built command explains itself with --help, and refuses unknown
+options, non-numbers, impossible numbers and missing inputs with exit code 2 and one error
+line — never a traceback, and without creating the outputs it was asked for.
+
+Commands are discovered from ``roadsight.cli.main.main_group`` when the tests are collected,
+so a command that is built tomorrow is covered without editing this file; commands still
+marked "not built yet" are left out.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from pathlib import Path
+
+import click
+import pytest
+
+from roadsight.cli.lazy import NotBuiltCommand
+from roadsight.cli.main import main_group
+
+Cli = Callable[..., tuple[int, str, str]]  # the ``cli`` fixture of conftest.py
+
+# Parameters that name something a command writes; every other path parameter is an input.
+OUTPUT_PARAMS = {"out", "out_dir", "run_dir", "json_out", "json_path", "plots_dir", "plot",
+                 "save", "record"}
+# Integer options that count things (must be positive) and float options that are shares.
+COUNT_PARAMS = {"frames", "n_frames", "sequences", "repeats", "workers", "objects", "steps",
+                "k", "batch_size", "calib_frames"}
+SHARE_PARAMS = {"val_fraction", "val", "test", "drop", "false_positives", "last"}
+
+
+def _built_commands() -> list[tuple[tuple[str, ...], click.Command]]:
+    found = []
+
+    def walk(group: click.Group, path: tuple[str, ...], ctx: click.Context) -> None:
+        for name in group.list_commands(ctx):
+            command = group.get_command(ctx, name)
+            if command is None or isinstance(command, NotBuiltCommand):
+                continue
+            found.append(((*path, name), command))
+            if isinstance(command, click.Group):
+                walk(command, (*path, name), click.Context(command, parent=ctx, info_name=name))
+
+    walk(main_group, (), click.Context(main_group, info_name="roadsight"))
+    return found
+
+
+COMMANDS = _built_commands()
+LEAVES = [(path, command) for path, command in COMMANDS if not isinstance(command, click.Group)]
+
+
+def _ids(items: list[tuple[tuple[str, ...], click.Command]]) -> list[str]:
+    return [" ".join(path) for path, _ in items]
+
+
+def _error_line(err: str) -> str:
+    """The one error line on stderr (click adds its usage lines around usage errors)."""
+    assert "Traceback" not in err, err
+    lines = [line for line in err.splitlines() if line.lower().startswith("error")]
+    assert len(lines) == 1, f"expected one error line, got {err!r}"
+    return lines[0]
+
+
+def _path_params(command: click.Command) -> tuple[list[click.Parameter], list[click.Parameter]]:
+    """(inputs, outputs) among the command's path parameters."""
+    paths = [p for p in command.params if isinstance(p.type, click.Path) and p.nargs == 1]
+    inputs = [p for p in paths if p.name not in OUTPUT_PARAMS]
+    outputs = [p for p in paths if p.name in OUTPUT_PARAMS]
+    return inputs, outputs
+
+
+def _argv_for(params: dict[click.Parameter, str]) -> list[str]:
+    """Options as ``--opt value``, then arguments in their declared order."""
+    argv: list[str] = []
+    for param, value in params.items():
+        if isinstance(param, click.Option):
+            argv += [param.opts[0], value]
+    for param, value in params.items():
+        if isinstance(param, click.Argument):
+            argv.append(value)
+    return argv
+
+
+def _existing_inputs(command: click.Command, folder: Path) -> dict[click.Parameter, str]:
+    """Every input path given something that exists (a folder, or an empty file where the
+    parameter wants a file), every required output a path in ``folder``."""
+    inputs, outputs = _path_params(command)
+    given: dict[click.Parameter, str] = {}
+    for param in inputs:
+        if not param.required:
+            continue
+        target = folder / f"in-{param.name}"
+        if param.type.file_okay and not param.type.dir_okay:
+            target.touch()
+        else:
+            target.mkdir(exist_ok=True)
+        given[param] = str(target)
+    for param in outputs:
+        if param.required:
+            given[param] = str(folder / f"out-{param.name}")
+    return given
+
+
+@pytest.mark.parametrize(("path", "command"), COMMANDS, ids=_ids(COMMANDS))
+def test_help_exits_0_and_explains_the_command_and_every_option(
+        path: tuple[str, ...], command: click.Command, cli: Cli) -> None:
+    code, out, err = cli([*path, "--help"])
+    assert code == 0, err
+    assert out.startswith(f"Usage: roadsight {' '.join(path)}")
+    assert (command.help or "").strip(), "the command has no description"
+    assert command.help.strip().split("\n")[0].split()[0] in out
+    undocumented = [p.opts[0] for p in command.params
+                    if isinstance(p, click.Option) and not p.hidden and not (p.help or "").strip()]
+    assert undocumented == [], f"options without help: {undocumented}"
+
+
+@pytest.mark.parametrize(("path", "command"), COMMANDS, ids=_ids(COMMANDS))
+def test_an_unknown_option_exits_2_with_one_error_line(
+        path: tuple[str, ...], command: click.Command, cli: Cli) -> None:
+    code, _, err = cli([*path, "--no-such-option"])
+    assert code == 2
+    assert "--no-such-option" in _error_line(err)
+
+
+NUMERIC = [(path, command, param) for path, command in LEAVES for param in command.params
+           if isinstance(param, click.Option)
+           and isinstance(param.type, click.types.IntParamType | click.types.FloatParamType)]
+
+
+@pytest.mark.parametrize(("path", "command", "param"), NUMERIC,
+                         ids=[f"{' '.join(p)} {o.opts[0]}" for p, _, o in NUMERIC])
+def test_a_number_option_given_text_exits_2_naming_the_option(
+        path: tuple[str, ...], command: click.Command, param: click.Option, tmp_path: Path,
+        cli: Cli) -> None:
+    given = _existing_inputs(command, tmp_path)
+    code, _, err = cli([*path, *_argv_for(given), param.opts[0], "three"])
+    assert code == 2
+    assert param.opts[0] in _error_line(err) or param.name in _error_line(err)
+
+
+WITH_INPUTS = [(path, command) for path, command in LEAVES
+               if _path_params(command)[0] and path[0] != "bench"]
+
+
+@pytest.mark.parametrize(("path", "command"), WITH_INPUTS, ids=_ids(WITH_INPUTS))
+def test_missing_inputs_exit_2_naming_the_path_and_write_no_output(
+        path: tuple[str, ...], command: click.Command, tmp_path: Path,
+        cli: Cli) -> None:
+    inputs, outputs = _path_params(command)
+    given = {param: str(tmp_path / "nowhere" / f"missing-{param.name}") for param in inputs}
+    given.update({param: str(tmp_path / f"out-{param.name}") for param in outputs})
+    code, _, err = cli([*path, *_argv_for(given)])
+    assert code == 2, err
+    assert "missing-" in _error_line(err), "the error should name the missing input"
+    assert sorted(p.name for p in tmp_path.iterdir()) == [], "outputs were created"
+
+
+def _impossible_numbers(command: click.Command) -> list[tuple[click.Option, str]]:
+    found = []
+    for param in command.params:
+        if not isinstance(param, click.Option):
+            continue
+        if param.name in COUNT_PARAMS and isinstance(param.type, click.types.IntParamType):
+            found.append((param, "-3"))
+        elif param.name in SHARE_PARAMS and isinstance(param.type, click.types.FloatParamType):
+            found += [(param, "2"), (param, "-0.5")]
+    return found
+
+
+# Refusing a bad number takes no work; a command still busy after this is doing the work.
+# Known bugs get less time: they are stopped once they have shown they do not refuse.
+REFUSE_WITHIN_S = 10
+KNOWN_BUG_WITHIN_S = 3
+# Bugs found by the test below, by case id: (what the case raises now, what happens).
+KNOWN_BAD_NUMBERS = {
+    "track bench --objects -3": (ValueError, "cli/track.py bench does not check --objects: "
+                                 "numpy's 'negative dimensions' ValueError escapes"),
+    "track bench --frames -3": (AssertionError, "cli/track.py bench does not check --frames: "
+                                "it measures zero frames and exits 0"),
+    "drive bench --repeats -3": (AssertionError, "cli/drive.py bench does not "
+                                 "check --repeats: it times every model, prints -0.000 ms "
+                                 "latencies and exits 0"),
+    "drive carracing collect --steps -3": (ZeroDivisionError, "drive carracing collect does "
+                                           "not check --steps: the autonomy score divides by "
+                                           "zero elapsed time, after creating an empty "
+                                           "OUT/driving_log.csv"),
+}
+
+
+def _impossible_cases() -> list[object]:
+    cases = []
+    for path, command in LEAVES:
+        if _path_params(command)[0]:
+            continue  # commands with inputs would fail on those first
+        for param, value in _impossible_numbers(command):
+            case_id = f"{' '.join(path)} {param.opts[0]} {value}"
+            bug = KNOWN_BAD_NUMBERS.get(case_id)
+            marks = [] if bug is None else [pytest.mark.xfail(
+                strict=True, raises=(bug[0], TimeoutError), reason=bug[1])]
+            within = REFUSE_WITHIN_S if bug is None else KNOWN_BUG_WITHIN_S
+            cases.append(pytest.param(path, command, param, value, within, id=case_id,
+                                      marks=marks))
+    return cases
+
+
+@pytest.mark.parametrize(("path", "command", "param", "value", "within_s"), _impossible_cases())
+def test_an_impossible_count_or_share_exits_2_before_any_work(
+        path: tuple[str, ...], command: click.Command, param: click.Option, value: str,
+        within_s: int, tmp_path: Path, cli: Cli) -> None:
+    _, outputs = _path_params(command)
+    given = {p: str(tmp_path / f"out-{p.name}") for p in outputs}
+    code, _, err = cli([*path, *_argv_for(given), param.opts[0], value],
+                       deadline_s=within_s)
+    assert code == 2, f"exit {code}: {err[-500:]}"
+    line = _error_line(err)
+    assert param.opts[0] in line or param.name in line, line
+    assert sorted(p.name for p in tmp_path.iterdir()) == [], "outputs were created"
