@@ -33,6 +33,7 @@ bench = _group("bench", "Benchmarks against peers measured in the same run.", {
     "eval": ("roadsight.cli.bench_eval:command", "KITTI evaluator speed vs the C++ devkit."),
     "synth": ("roadsight.cli.bench_synth:command", "Synthetic world rendering speed."),
     "detect": ("roadsight.cli.bench_detect:command", "Detector speed vs peers (eager, ONNX)."),
+    "drive": ("roadsight.cli.drive:bench", "Steering model latency and training throughput."),
 })
 
 main_group = _group("roadsight", "roadsight: camera perception for autonomous driving.\n\n"

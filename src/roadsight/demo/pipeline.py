@@ -2,12 +2,13 @@
 
 from __future__ import annotations
 
+import json
 import time
 from dataclasses import dataclass
 from pathlib import Path
 
 from roadsight.core.errors import RoadsightError
-from roadsight.demo import stages_detection, stages_detector
+from roadsight.demo import stages_detection, stages_detector, stages_drive
 from roadsight.demo.report import write_report
 from roadsight.demo.runner import Stage, StageOutcome, run_stages
 
@@ -22,14 +23,21 @@ class Budget:
     detector_preset: str
     detector_steps: int
     detector_estimate_s: float
+    steering_frames: int
+    steering_steps: int
+    lane_seeds: tuple[int, ...]
+    lane_steps: int
 
 
 BUDGETS = {
     "small": Budget("small", object_frames=300, object_size=(624, 188),
-                    detector_preset="synth-cpu-10m", detector_steps=0, detector_estimate_s=600),
+                    detector_preset="synth-cpu-10m", detector_steps=0, detector_estimate_s=600,
+                    steering_frames=1500, steering_steps=1000,
+                    lane_seeds=(1000, 1001, 1002, 1003, 1004), lane_steps=200),
     "full": Budget("full", object_frames=7481, object_size=None,
                    detector_preset="squeezenet-v1", detector_steps=0,
-                   detector_estimate_s=6 * 3600),
+                   detector_estimate_s=6 * 3600, steering_frames=8035,
+                   steering_steps=10000, lane_seeds=tuple(range(1000, 1020)), lane_steps=1000),
 }
 
 
@@ -37,6 +45,12 @@ def build_stages(budget: Budget, out_dir: Path, seed: int, workers: int) -> list
     """The stage list; later stages read earlier stages' folders under ``out_dir``."""
     kitti = out_dir / "synth-object" / "kitti"
     checkpoint = out_dir / "detector-train" / "run" / "checkpoints"
+
+    steering_log = out_dir / "synth-steering" / "log" / "driving_log.csv"
+
+    def best_steering() -> tuple[Path, str]:
+        summary = json.loads((out_dir / "steering-table" / "stage.json").read_text())["summary"]
+        return Path(summary["best_checkpoint"]), summary["best"]
 
     def best_checkpoint() -> Path:
         best = checkpoint / "best.pt"
@@ -57,6 +71,17 @@ def build_stages(budget: Budget, out_dir: Path, seed: int, workers: int) -> list
         Stage("detector-eval", "evaluate, draw and export the detector (ONNX parity)",
               lambda f: stages_detector.evaluate_detector(f, kitti, best_checkpoint()),
               estimate_s=60),
+        Stage("synth-steering", "record a synthetic drive as a Udacity log",
+              lambda f: stages_drive.synth_steering(f, budget.steering_frames, seed, workers),
+              estimate_s=budget.steering_frames / 15),
+        Stage("steering-table", "train and score the seven steering architectures",
+              lambda f: stages_drive.steering_table(f, steering_log, budget.steering_steps,
+                                                    seed),
+              estimate_s=budget.steering_steps * 7 / 25),
+        Stage("lane-keeping", "drive unseen synthetic roads in closed loop",
+              lambda f: stages_drive.lane_keeping(f, *best_steering(), list(budget.lane_seeds),
+                                                  budget.lane_steps),
+              estimate_s=len(budget.lane_seeds) * budget.lane_steps / 15),
     ]
 
 

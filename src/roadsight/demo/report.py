@@ -68,8 +68,41 @@ def _synth_object(report: Report, outcome: StageOutcome) -> None:
     report.image(outcome.folder / "preview.png", alt="contact sheet of synthetic frames")
 
 
+def _synth_steering(report: Report, outcome: StageOutcome) -> None:
+    report.heading("Synthetic world: a Udacity-format drive")
+    report.text(f"{outcome.summary['frames']} rows (centre, left and right 320x160 cameras), "
+                "steered by a lane-following controller with drift-and-recover episodes.")
+    report.image(outcome.folder / "preview.png", alt="frames of the synthetic drive")
+
+
+def _steering_table(report: Report, outcome: StageOutcome) -> None:
+    summary = outcome.summary
+    zero = summary["zero"]
+    report.heading("End-to-end steering: Table 5.1 style")
+    report.text(f"Open loop on the last {summary['frames']} frames (held out), steering in "
+                f"{summary['unit']}. Always-0 predictor: MAE {zero[0]:.4f}, Std {zero[1]:.4f}, "
+                f"RMSE {zero[2]:.4f}.")
+    report.table(["architecture", "MAE", "Std", "RMSE", "document MAE", "document Std"],
+                 [[r[0], round(r[1], 4), round(r[2], 4), round(r[3], 4), r[4], r[5]]
+                  for r in summary["rows"]])
+    report.text("The document's numbers are for the Udacity simulator's track 1 (6428 frames, "
+                "said to be radians); ours are a short CPU run on synthetic data in the "
+                "simulator's normalized unit: compare the ordering, not the values.", note=True)
+
+
+def _lane_keeping(report: Report, outcome: StageOutcome) -> None:
+    summary = outcome.summary
+    report.heading("Closed loop: lane keeping on unseen synthetic roads")
+    report.text(f"Roads (seeds) {summary['seeds']}, {summary['steps']} steps of 0.1 s each; a "
+                "departure resets the car onto the lane centre and counts.")
+    report.table(["driver", "roads", "km", "departures per km", "mean |offset| (m)"],
+                 [[r[0], r[1], r[2], round(r[3], 2), round(r[4], 3)] for r in summary["rows"]])
+
+
 SECTIONS = {"synth-object": _synth_object, "simulated-detector": _simulated_detector,
-            "detector-train": _detector_train, "detector-eval": _detector_eval}
+            "detector-train": _detector_train, "detector-eval": _detector_eval,
+            "synth-steering": _synth_steering, "steering-table": _steering_table,
+            "lane-keeping": _lane_keeping}
 
 
 def write_report(path: Path, outcomes: list[StageOutcome], budget: str, seed: int,
