@@ -34,6 +34,7 @@ bench = _group("bench", "Benchmarks against peers measured in the same run.", {
     "synth": ("roadsight.cli.bench_synth:command", "Synthetic world rendering speed."),
     "detect": ("roadsight.cli.bench_detect:command", "Detector speed vs peers (eager, ONNX)."),
     "drive": ("roadsight.cli.drive:bench", "Steering model latency and training throughput."),
+    "track": ("roadsight.cli.track:bench", "Tracker speed, SORT vs ours, in the same run."),
 })
 
 main_group = _group("roadsight", "roadsight: camera perception for autonomous driving.\n\n"

@@ -1,0 +1,3 @@
+# LSTM-SSD-style Bottleneck ConvLSTM on the detector's feature map (modern comparison).
+model:
+  variant: convlstm

@@ -1,0 +1,180 @@
+"""``roadsight track``: run, compare, perturb and time the online trackers (numpy only)."""
+
+from __future__ import annotations
+
+import json
+import tempfile
+from pathlib import Path
+
+import click
+import numpy as np
+import yaml
+
+from roadsight.core.atomic import atomic_write_text
+from roadsight.core.errors import RoadsightError
+
+TRACKER_CHOICE = click.Choice(["sort", "bytetrack"])
+
+
+def _overrides(pairs: tuple[str, ...]) -> dict:
+    values = {}
+    for pair in pairs:
+        key, sep, text = pair.partition("=")
+        if not sep or not key:
+            raise RoadsightError(f"--set expects key=value, got {pair!r}")
+        values[key.strip()] = yaml.safe_load(text)
+    return values
+
+
+@click.group(name="track")
+def group() -> None:
+    """Online multi-object tracking by detection (SORT baseline and ours, ByteTrack-style)."""
+
+
+@group.command(name="run")
+@click.option("--det", "--detections", "det_dir", required=True, type=click.Path(path_type=Path),
+              help="Folder of detection files SSSS.txt (KITTI tracking, 18 fields, ids -1).")
+@click.option("--out", "out_dir", required=True, type=click.Path(path_type=Path),
+              help="Folder to write the track files SSSS.txt (label_02 layout plus score).")
+@click.option("--tracker", type=TRACKER_CHOICE, default="bytetrack", show_default=True,
+              help="sort = the SORT baseline; bytetrack = ours (two-stage + recovery).")
+@click.option("--seqmap", type=click.Path(path_type=Path), default=None,
+              help="Only these sequences, with frame counts checked (default: every file).")
+@click.option("--set", "settings", multiple=True, metavar="KEY=VALUE",
+              help="Override a tracker parameter, e.g. --set high_score=0.6 (repeatable).")
+def run(det_dir: Path, out_dir: Path, tracker: str, seqmap: Path | None,
+        settings: tuple[str, ...]) -> None:
+    """Track detection files into KITTI tracking result files."""
+    from roadsight.track.runner import build_tracker, track_folder
+
+    done = track_folder(det_dir, out_dir, build_tracker(tracker, **_overrides(settings)), seqmap)
+    click.echo(f"{tracker}: wrote {len(done)} sequences to {out_dir}")
+
+
+@group.command(name="eval")
+@click.option("--det", "--detections", "det_dir", required=True, type=click.Path(path_type=Path),
+              help="Folder of detection files SSSS.txt (18 fields, ids -1).")
+@click.option("--gt", "gt_dir", required=True, type=click.Path(path_type=Path),
+              help="KITTI tracking root (or its label_02 folder) with the ground truth.")
+@click.option("--seqmap", required=True, type=click.Path(path_type=Path),
+              help="Sequences to track and score ('SSSS empty 000000 NNNNNN').")
+@click.option("--trackers", default="sort,bytetrack", show_default=True,
+              help="Comma-separated trackers to compare on the same detections.")
+@click.option("--classes", default="car,pedestrian", show_default=True,
+              help="Classes to score (car, pedestrian).")
+@click.option("--json", "json_path", type=click.Path(path_type=Path), default=None,
+              help="Write {tracker: TrackEval JSON} here.")
+def evaluate(det_dir: Path, gt_dir: Path, seqmap: Path, trackers: str, classes: str,
+             json_path: Path | None) -> None:
+    """Track the same detections with each tracker and print TrackEval scores side by side."""
+    from roadsight.metrics.tracking import evaluate_kitti_tracking, parse_classes
+    from roadsight.track.runner import build_tracker, track_folder
+
+    names = [n.strip() for n in trackers.split(",") if n.strip()]
+    wanted = parse_classes(classes)
+    report = {}
+    with tempfile.TemporaryDirectory(prefix="roadsight-track-") as tmp:
+        for name in names:
+            out = Path(tmp) / name
+            track_folder(det_dir, out, build_tracker(name), seqmap)
+            result = evaluate_kitti_tracking(gt_dir, out, seqmap, classes=wanted)
+            click.echo(f"== {name}\n{result.table()}")
+            report[name] = result.to_json_dict()
+    if json_path is not None:
+        atomic_write_text(json_path, json.dumps(report, indent=2) + "\n")
+
+
+@group.command(name="perturb")
+@click.option("--gt", "gt_dir", required=True, type=click.Path(path_type=Path),
+              help="KITTI tracking root (or its label_02 folder) to make detections from.")
+@click.option("--out", "out_dir", required=True, type=click.Path(path_type=Path),
+              help="Folder to write detection files SSSS.txt (18 fields, ids -1).")
+@click.option("--seqmap", type=click.Path(path_type=Path), default=None,
+              help="Only these sequences (default: every label file).")
+@click.option("--drop", type=float, default=0.2, show_default=True,
+              help="Fraction of object-frames missed (half of them in bursts of 3-8 frames).")
+@click.option("--jitter", type=float, default=0.05, show_default=True,
+              help="Box noise as a fraction of the box size.")
+@click.option("--false-positives", type=float, default=0.1, show_default=True,
+              help="Extra false boxes as a fraction of the kept detections.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
+def perturb(gt_dir: Path, out_dir: Path, seqmap: Path | None, drop: float, jitter: float,
+            false_positives: float, seed: int) -> None:
+    """Make imperfect detections from labels (misses, jitter, false positives)."""
+    from roadsight.formats.kitti_tracking import (
+        KittiTrackingRoot,
+        read_seqmap,
+        read_tracking_labels,
+        write_tracking_results,
+    )
+    from roadsight.track.perturb import PerturbConfig, perturb_sequence
+
+    root = KittiTrackingRoot(gt_dir)
+    label_dir = root.label_dir if root.label_dir.is_dir() else Path(gt_dir)
+    names = ([e.name for e in read_seqmap(seqmap)] if seqmap is not None
+             else sorted(p.stem for p in label_dir.glob("*.txt")))
+    if not names:
+        raise RoadsightError(f"no label files in {label_dir}")
+    config = PerturbConfig(drop_rate=drop, jitter=jitter, false_positive_rate=false_positives)
+    for name in names:
+        labels = read_tracking_labels(label_dir / f"{name}.txt")
+        # Seeded by sequence name: a sequence gets the same detections in any selection.
+        rng = np.random.default_rng([seed, *name.encode()])
+        write_tracking_results(out_dir / f"{name}.txt", perturb_sequence(labels, config, rng))
+    click.echo(f"wrote detections for {len(names)} sequences to {out_dir}")
+
+
+@group.command(name="predict")
+@click.option("--model", "model_path", required=True, type=click.Path(dir_okay=False),
+              help="Detector (detect) or temporal detector (video) checkpoint.")
+@click.argument("source", type=click.Path(exists=True))
+@click.option("--out", required=True, type=click.Path(),
+              help="annotated.mp4 (a video) or a folder for numbered PNG frames.")
+@click.option("--tracker", type=TRACKER_CHOICE, default="bytetrack", show_default=True,
+              help="Which tracker links the detections.")
+@click.option("--trail", type=int, default=15, show_default=True,
+              help="How many past positions each track's trail shows.")
+@click.option("--fps", type=float, default=10.0, show_default=True,
+              help="Frame rate of the written video (KITTI: 10).")
+@click.option("--device", default="cpu", show_default=True, help="cpu, cuda or auto.")
+def predict(model_path: str, source: str, out: str, tracker: str, trail: int, fps: float,
+            device: str) -> None:
+    """Detect and track SOURCE (a video file or a folder of frames), draw ids and trails."""
+    import torch
+
+    from roadsight.core.checkpoint import load_model
+    from roadsight.core.device import resolve_device
+    from roadsight.detect.predictor import to_input
+    from roadsight.track.annotate import TrackDrawer, read_frames, track_stream, write_annotated
+    from roadsight.track.runner import build_tracker
+
+    chosen = resolve_device(device)
+    model = load_model(model_path).to(chosen)
+    detector = getattr(model, "detector", model)   # a video model wraps its detector
+    if hasattr(model, "reset"):
+        model.reset()
+    size = tuple(detector.input_size)
+
+    def detect(rgb: np.ndarray) -> dict[str, np.ndarray]:
+        with torch.no_grad():
+            found = model(to_input([rgb], size).to(chosen), original_sizes=[rgb.shape[:2]])[0]
+        return {k: v.cpu().numpy() for k, v in found.items()}
+
+    draw = TrackDrawer(trail)
+    stream = track_stream(detect, read_frames(source), build_tracker(tracker), detector.classes)
+    count = write_annotated((draw(rgb, tracks) for rgb, tracks in stream), out, fps)
+    click.echo(f"{count} frames tracked with {tracker}; wrote {out}")
+
+
+@group.command(name="bench")
+@click.option("--objects", type=int, default=30, show_default=True,
+              help="Objects per frame (KITTI busy scenes: 20-40).")
+@click.option("--frames", type=int, default=1000, show_default=True, help="Frames to track.")
+def bench(objects: int, frames: int) -> None:
+    """Association + filter update time per frame, SORT vs ours, on one core."""
+    from roadsight.track.bench import measure_tracker
+
+    for name in ("sort", "bytetrack"):
+        speed = measure_tracker(name, objects, frames)
+        click.echo(f"{name:<10} {objects} objects: {speed.ms_per_frame:.3f} ms/frame, "
+                   f"{speed.frames_per_second:.0f} frames/s")

@@ -1,0 +1,102 @@
+"""Per-frame detection AP of a temporal model on tracking sequences (Tables 4.1 / 4.2).
+
+Each sequence is streamed online, frame by frame, from a ``reset()``; every frame's
+detections are scored with the one KITTI object evaluator (``metrics.kitti_object``) against
+the tracking labels seen as object labels (``formats.kitti_tracking.CONVERSION_NOTE``).
+FPS is the model's time per frame (image decoding excluded), batch 1, as the document reports.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+
+import torch
+from tqdm import tqdm
+
+from roadsight.detect.evaluate import detections_to_labels, metrics_of
+from roadsight.detect.predictor import to_input
+from roadsight.formats.kitti_object import ObjectLabels, read_image
+from roadsight.formats.kitti_tracking import KittiTrackingRoot, object_frames
+
+EVALUATED = ("Car", "Pedestrian", "Cyclist")
+
+
+@dataclass
+class StreamResult:
+    """Per-frame ground truth and detections of the streamed sequences, and the model time."""
+
+    frame_ids: list[str]
+    gt: list[ObjectLabels]
+    detections: list[ObjectLabels]
+    seconds: float
+
+    @property
+    def fps(self) -> float:
+        return len(self.frame_ids) / self.seconds if self.seconds else 0.0
+
+
+@torch.no_grad()
+def stream_sequences(model, root: str | Path, sequences: Sequence[str], device: str = "cpu",
+                     n_frames: dict[str, int] | None = None, progress: bool = False,
+                     ) -> StreamResult:
+    """Run ``model`` (a ``TemporalDetector``) online over every frame of ``sequences``."""
+    root = KittiTrackingRoot(root)
+    model.eval().to(device)
+    classes = model.detector.classes
+    size = tuple(model.detector.input_size)
+    ids, gt, found, seconds = [], [], [], 0.0
+    frames = object_frames(root, sequences, n_frames)
+    current = None
+    for name, labels in tqdm(frames, desc="stream", disable=not progress, leave=False):
+        seq, _, number = name.rpartition("_")
+        if seq != current:
+            model.reset()
+            current = seq
+        rgb = read_image(root.image_path(seq, int(number)))
+        images = to_input([rgb], size).to(device)
+        start = time.perf_counter()
+        detection = model(images, original_sizes=[rgb.shape[:2]])[0]
+        seconds += time.perf_counter() - start
+        ids.append(name)
+        gt.append(labels)
+        found.append(detections_to_labels({k: v.cpu().numpy() for k, v in detection.items()},
+                                          classes))
+    return StreamResult(ids, gt, found, seconds)
+
+
+def evaluate_stream(result: StreamResult, classes: Sequence[str]):
+    """KITTI object evaluation of a stream (``KittiObjectResult``) on the evaluated classes."""
+    from roadsight.metrics.kitti_object import evaluate_arrays
+
+    chosen = tuple(c for c in classes if c in EVALUATED) or tuple(classes)
+    return evaluate_arrays(result.gt, result.detections, classes=chosen)
+
+
+def evaluate_temporal(model, root: str | Path, sequences: Sequence[str], device: str = "cpu",
+                      n_frames: dict[str, int] | None = None) -> dict[str, float]:
+    """Flat metrics (``map_r40``, per class x difficulty, ``fps``) for training logs."""
+    stream = stream_sequences(model, root, sequences, device, n_frames)
+    metrics = metrics_of(evaluate_stream(stream, model.detector.classes))
+    metrics["fps"] = stream.fps
+    return metrics
+
+
+def table_rows(results: dict[str, tuple[object, float]]) -> str:
+    """Table 4.1-style text: per variant AP Easy/Moderate/Hard per class, mAP, FPS.
+
+    The evaluator scores a class only if the model detected it at least once; such a class
+    shows ``-`` in that row (and counts 0 in its mAP, as the evaluator defines).
+    """
+    classes = list(dict.fromkeys(c for result, _ in results.values() for c in result.classes))
+    header = f"{'model':<10}" + "".join(f"{c[:10]:>21}" for c in classes) + \
+        f"{'mAP':>8}{'FPS':>8}"
+    sub = f"{'':<10}" + "".join(f"{'E':>7}{'M':>7}{'H':>7}" for _ in classes)
+    lines = [header, sub]
+    for name, (result, fps) in results.items():
+        cells = "".join(f"{result.classes[c][d].ap_r40:7.2f}" if c in result.classes
+                        else f"{'-':>7}" for c in classes for d in ("easy", "moderate", "hard"))
+        lines.append(f"{name:<10}{cells}{result.map_r40:8.2f}{fps:8.1f}")
+    return "\n".join(lines)

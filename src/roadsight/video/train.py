@@ -1,0 +1,126 @@
+"""Phase 3 of the document: train the temporal part on clips, the detector frozen.
+
+Each step takes a batch of clips (M consecutive frames, one augmentation per clip), runs the
+model over the clip from a zero state and back-propagates the mean per-frame loss through
+all M frames (truncated BPTT with window M). Slot variants use ``video.loss.SlotLoss``; the
+ConvLSTM variant trains with the detector's own loss (matcher + eq. 3.2-3.6) on its refined
+feature map. By default the frozen detector's outputs are computed once per frame and cached
+(``video.cache``; no augmentation then). The shared loop (``core.trainer.fit``) does
+checkpoints, exact resume and logs.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import replace
+from pathlib import Path
+from typing import Any
+
+import torch
+
+from roadsight.core.checkpoint import load_checkpoint
+from roadsight.core.config import config_to_dict
+from roadsight.core.errors import RoadsightError
+from roadsight.core.seeding import seed_everything
+from roadsight.core.trainer import FitResult, fit
+from roadsight.datasets.clips import ClipBatches, TrackingClips
+from roadsight.detect.model import build_from_config as build_detector
+from roadsight.formats.kitti_tracking import KittiTrackingRoot, read_seqmap
+from roadsight.video.cache import CachedClipBatches, CandidateCache
+from roadsight.video.config import VideoConfig
+from roadsight.video.evaluate import evaluate_temporal
+from roadsight.video.loss import SlotLoss
+from roadsight.video.model import TemporalDetector
+
+
+def split_sequences(root: str | Path, split: str) -> dict[str, int]:
+    """``{sequence: frame count}`` of ``ROOT/evaluate_tracking.seqmap.<split>``."""
+    path = KittiTrackingRoot(root).seqmap_path(split)
+    if not path.exists():
+        raise RoadsightError(f"{path}: split seqmap not found (one row 'SSSS empty 000000 "
+                             "NNNNNN' per sequence; the synthetic world writes "
+                             "training_minus_val and val)")
+    return {e.name: e.n_frames for e in read_seqmap(path)}
+
+
+def load_frozen_detector(path: str | Path) -> tuple[Any, dict[str, Any]]:
+    """The trained detector of a ``detect`` checkpoint and its saved config."""
+    payload = load_checkpoint(path, task="detect")
+    detector = build_detector(payload["config"])
+    detector.load_state_dict(payload["model"])
+    return detector.eval(), payload["config"]
+
+
+def frame_loss(model: TemporalDetector, outputs: dict[str, Any],
+               targets: list[dict[str, torch.Tensor]], slot_loss: SlotLoss,
+               ) -> dict[str, torch.Tensor]:
+    """The loss of one frame of a batch of clips."""
+    if "deltas" in outputs:
+        det = model.detector
+        matches = torch.stack([det.matcher(outputs["anchors"], t["boxes"], t.get("ignore"))
+                               for t in targets])
+        return det.loss(outputs["deltas"], outputs["logits"], outputs["anchors"], matches,
+                        targets, det.coder)
+    return slot_loss(outputs["candidates"].boxes, outputs["slots"], targets)
+
+
+def clip_loss(model: TemporalDetector, batch, slot_loss: SlotLoss,
+              device: str) -> dict[str, torch.Tensor]:
+    """Mean over the M frames of a clip batch, the state carried frame to frame.
+
+    ``batch``: (images (B, M, 3, H, W), targets[b][t]) from ``ClipBatches``, or
+    (M observations, targets[b][t]) from ``video.cache.CachedClipBatches``.
+    """
+    frames, targets = batch
+    steps = len(frames) if isinstance(frames, list) else frames.shape[1]
+    state, totals = None, {}
+    for t in range(steps):
+        frame_targets = [{k: v.to(device) for k, v in clip[t].items()} for clip in targets]
+        if isinstance(frames, list):
+            seen = frames[t]
+            seen = dataclasses.replace(seen, boxes=seen.boxes.to(device),
+                                       scores=seen.scores.to(device),
+                                       features=seen.features.to(device))
+        else:
+            seen = model.observe(frames[:, t].to(device))
+        outputs, state = model.refine(seen, state)
+        for key, value in frame_loss(model, outputs, frame_targets, slot_loss).items():
+            totals[key] = totals.get(key, 0.0) + value / steps
+    return totals
+
+
+def train(config: VideoConfig, detector_path: str | Path, data: str | Path,
+          run_dir: str | Path, *, resume: bool = False, device: str = "cpu",
+          progress: bool = True) -> tuple[FitResult, dict[str, Any]]:
+    """Train ``config.model.variant`` on ``data``'s train split; evaluate on its val split."""
+    if config.model.variant == "base":
+        raise RoadsightError("variant 'base' is the detector alone: nothing to train "
+                             "(use `roadsight video val` to score it)")
+    seed_everything(config.seed)
+    detector, detector_config = load_frozen_detector(detector_path)
+    model = TemporalDetector(detector, config.model)
+    train_seqs = split_sequences(data, config.data.train_split)
+    val_seqs = split_sequences(data, config.data.val_split)
+    m = detector_config.get("model", detector_config)
+    clips = TrackingClips(data, list(train_seqs), m["classes"], m["input_size"],
+                          config.data.clip_length, train_seqs, config.data.cache_mb)
+    if config.data.cache_candidates:
+        batches = CachedClipBatches(CandidateCache(model, clips, device, progress),
+                                    config.optim.batch_size, config.seed)
+    else:
+        batches = ClipBatches(clips, config.optim.batch_size, config.seed, config.data.augment)
+    trainable = [p for p in model.parameters() if p.requires_grad]
+    optimizer = torch.optim.Adam(trainable, lr=config.optim.lr,
+                                 weight_decay=config.optim.weight_decay)
+    full = {**config_to_dict(replace(config)), "detector": detector_config,
+            "detector_checkpoint": str(detector_path)}
+
+    def evaluate(net) -> dict[str, float]:
+        return evaluate_temporal(net, data, list(val_seqs), device, val_seqs)
+
+    result = fit(task="video", run_dir=run_dir, model=model, optimizer=optimizer,
+                 config=full, loop=config.loop, batch_at=batches,
+                 loss_at=lambda net, batch: clip_loss(net, batch, config.loss, device),
+                 evaluate=evaluate, best_key="map_r40", resume=resume, device=device,
+                 progress=progress)
+    return result, full

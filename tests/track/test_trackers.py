@@ -1,0 +1,174 @@
+"""Tracker rules: identities through a crossing, SORT's hit/age/gate rules, ByteTrack's stages."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from roadsight.track.association import assign, iou_matrix
+from roadsight.track.bytetrack import ByteTrackConfig, ByteTracker
+from roadsight.track.kalman import SortMotion, XyahMotion
+from roadsight.track.runner import build_tracker, track_frames
+from roadsight.track.sort import SortConfig, SortTracker
+
+CAR = np.asarray(["Car"], "<U14")
+
+
+def _box(x: float, y: float = 100.0, w: float = 80.0, h: float = 60.0) -> np.ndarray:
+    return np.asarray([x, y, x + w, y + h], np.float64)
+
+
+def _frame(*boxes: np.ndarray, scores: list[float] | None = None, classes: list[str] | None = None):
+    stacked = np.stack(boxes) if boxes else np.zeros((0, 4))
+    n = len(stacked)
+    return (stacked, np.asarray(scores if scores is not None else [0.9] * n),
+            np.asarray(classes if classes is not None else ["Car"] * n, "<U14"))
+
+
+def _crossing(n_frames: int = 30):
+    """Car A drives right, car B left, same size and row: their boxes overlap mid-way."""
+    return [_frame(_box(100 + 12 * t), _box(100 + 12 * (n_frames - 1) - 12 * t, y=104))
+            for t in range(n_frames)]
+
+
+def _identity_per_object(outputs) -> dict[int, set[int]]:
+    """Which object (0 = A, 1 = B, by detection index) each reported track id covered."""
+    covered: dict[int, set[int]] = {}
+    for tracks in outputs:
+        for track_id, det in zip(tracks.track_id, tracks.detection, strict=True):
+            covered.setdefault(int(det), set()).add(int(track_id))
+    return covered
+
+
+@pytest.mark.parametrize("name", ["sort", "bytetrack"])
+def test_perfect_detections_keep_identities_through_a_crossing(name: str) -> None:
+    outputs = list(track_frames(build_tracker(name), _crossing()))
+    covered = _identity_per_object(outputs)
+    assert len(covered[0]) == 1 and len(covered[1]) == 1, covered
+    assert covered[0] != covered[1]
+    # after warm-up every frame reports both cars
+    assert all(len(t) == 2 for t in outputs[3:])
+
+
+def test_sort_reports_a_track_only_from_its_third_hit() -> None:
+    tracker = SortTracker()
+    reported = [len(tracker.update(*_frame(_box(100 + 5 * t)))) for t in range(5)]
+    assert reported == [0, 0, 1, 1, 1]
+
+
+def test_sort_track_dies_after_one_missed_frame() -> None:
+    tracker = SortTracker()
+    ids = []
+    for t in range(8):
+        frame = _frame() if t == 4 else _frame(_box(100 + 5 * t))
+        ids.append(tracker.update(*frame).track_id.tolist())
+    assert ids[3] == [0] and ids[4] == []
+    # the object comes back as a new track that must earn its three hits again
+    assert ids[5] == [] and ids[6] == [] and ids[7] == [1]
+
+
+def test_sort_iou_gate_is_point_three() -> None:
+    assert SortConfig().iou_gate == 0.3
+    def second_id(x: float) -> list[int]:
+        tracker = SortTracker(SortConfig(min_hits=1))
+        tracker.update(*_frame(_box(100)))
+        return tracker.update(*_frame(_box(x))).track_id.tolist()
+
+    # the first prediction stands still (no velocity yet), so IoU is with the first box
+    assert iou_matrix(_box(100)[None], _box(138)[None])[0, 0] == pytest.approx(42 / 118)
+    assert second_id(138) == [0]
+    assert iou_matrix(_box(100)[None], _box(150)[None])[0, 0] == pytest.approx(30 / 130)
+    assert second_id(150) == [1]
+
+
+def test_tracks_never_switch_class() -> None:
+    tracker = SortTracker(SortConfig(min_hits=1))
+    tracker.update(*_frame(_box(100)))
+    out = tracker.update(*_frame(_box(101), classes=["Pedestrian"]))
+    assert out.track_id.tolist() == [1] and out.classes.tolist() == ["Pedestrian"]
+
+
+def test_low_score_detection_keeps_a_track_alive_but_never_starts_one() -> None:
+    tracker = ByteTracker()
+    ids = []
+    for t in range(10):
+        score = 0.3 if 4 <= t <= 6 else 0.9     # occluded: the detector is unsure
+        out = tracker.update(*_frame(_box(100 + 5 * t), scores=[score]))
+        ids.append(out.track_id.tolist())
+    assert all(i == [0] for i in ids)
+    fresh = ByteTracker()
+    assert all(len(fresh.update(*_frame(_box(300), scores=[0.3]))) == 0 for _ in range(5))
+    assert fresh.tracks == []
+
+
+def test_lost_track_is_recovered_with_its_identity_after_a_gap() -> None:
+    tracker = ByteTracker()
+    ids = []
+    for t in range(20):
+        hidden = 6 <= t <= 11   # six frames without any detection
+        out = tracker.update(*(_frame() if hidden else _frame(_box(100 + 6 * t))))
+        ids.append(out.track_id.tolist())
+    assert ids[5] == [0] and ids[8] == [] and ids[12:] == [[0]] * 8
+
+
+def test_lost_track_is_forgotten_after_its_buffer() -> None:
+    tracker = ByteTracker(ByteTrackConfig(lost_buffer=3))
+    for _ in range(3):
+        tracker.update(*_frame(_box(100)))
+    for _ in range(4):
+        tracker.update(*_frame())
+    assert tracker.tracks == []
+    tracker.update(*_frame(_box(100)))
+    assert [t.track_id for t in tracker.tracks] == [1]
+
+
+def test_observation_recovery_catches_a_track_whose_prediction_drifted() -> None:
+    """A car that stops while hidden: its prediction runs ahead, its last box does not."""
+    def run(recovery: bool) -> list[list[int]]:
+        tracker = ByteTracker(ByteTrackConfig(recovery=recovery, virtual_reupdate=recovery))
+        ids = []
+        for t in range(16):
+            x = 100 + 15 * min(t, 6)   # moves for 6 frames, then stands still
+            hidden = 7 <= t <= 10
+            ids.append(tracker.update(*(_frame() if hidden else _frame(_box(x)))).track_id
+                       .tolist())
+        return ids
+    assert run(True)[11:] == [[0]] * 5
+    assert run(False)[11:] != [[0]] * 5
+
+
+def test_first_frame_tracks_are_reported_at_once_later_ones_after_two_hits() -> None:
+    tracker = ByteTracker()
+    assert len(tracker.update(*_frame(_box(100)))) == 1
+    assert len(tracker.update(*_frame(_box(101), _box(400)))) == 1
+    assert len(tracker.update(*_frame(_box(102), _box(401)))) == 2
+
+
+@pytest.mark.parametrize("motion", [SortMotion(), XyahMotion()])
+def test_kalman_learns_constant_velocity(motion) -> None:
+    boxes = np.stack([_box(100 + 8 * t, y=50 + 2 * t) for t in range(15)])
+    mean, cov = motion.initiate(boxes[:1])
+    for box in boxes[1:]:
+        mean, cov = motion.predict(mean, cov)
+        mean, cov = motion.update(mean, cov, box[None])
+    mean, cov = motion.predict(mean, cov)
+    np.testing.assert_allclose(motion.to_boxes(mean)[0], _box(100 + 8 * 15, y=50 + 30), atol=1.5)
+    np.testing.assert_allclose(motion.to_boxes(motion.initiate(boxes[:2])[0]), boxes[:2])
+
+
+def test_assignment_gates_before_solving() -> None:
+    similarity = np.asarray([[0.9, 0.35], [0.8, 0.1]])
+    result = assign(similarity, 0.3)
+    # the total is maximised: track 0 takes its second choice so that track 1 is matched too
+    assert result.matches.tolist() == [[0, 1], [1, 0]]
+    gated = assign(similarity, 0.5)
+    assert gated.matches.tolist() == [[0, 0]]
+    assert gated.unmatched_tracks.tolist() == [1] and gated.unmatched_detections.tolist() == [1]
+
+
+def test_unknown_tracker_parameter_is_a_user_error() -> None:
+    from roadsight.core.errors import RoadsightError
+    with pytest.raises(RoadsightError, match="has no parameter"):
+        build_tracker("sort", high_score=0.2)
+    with pytest.raises(RoadsightError, match="unknown tracker"):
+        build_tracker("deepsort")
