@@ -20,6 +20,13 @@ detections; a result file for a frame that has no ground truth is an error. With
 A class is evaluated only if at least one of its detections has x1 >= 0; the mAP
 averages the 3 difficulties of every requested class, a class not evaluated
 counting 0.
+
+\b
+Tracking data (the document's per-frame AP, Tables 4.1/4.2): when --gt is a KITTI
+tracking folder (label_02/SSSS.txt), every frame of the chosen sequences (--seqmap,
+default all) is an image; --det then holds 18-field tracking result files SSSS.txt
+(ids may be -1). Tracking truncation levels 0/1/2 are scored as 0.0/0.5/1.0 (level 1
+counts only in Hard) and Person as Person_sitting; the output says so.
 """
 
 
@@ -36,6 +43,9 @@ def _classes(text: str) -> list[str]:
 @click.option("--split", "split_file", type=click.Path(path_type=Path), default=None,
               help="Evaluate only the frame ids listed in this file, one per line (e.g. "
                    "ImageSets/val.txt). Default: every label file.")
+@click.option("--seqmap", "seqmap", type=click.Path(path_type=Path), default=None,
+              help="Tracking data only: the sequences to evaluate and their frame counts "
+                   "(e.g. evaluate_tracking.seqmap.val). Default: every label file.")
 @click.option("--classes", default="Car,Pedestrian,Cyclist", show_default=True,
               help="Comma-separated classes to evaluate (the devkit's Car, Pedestrian, "
                    "Cyclist; case-insensitive).")
@@ -49,14 +59,32 @@ def _classes(text: str) -> list[str]:
                    "its height is < (not <=) the minimum, and detections are not filtered by "
                    "height (25-39 px boxes are FPs in Easy). SqueezeDet's published numbers "
                    "used these rules.")
-def command(gt_dir: Path, det_dir: Path, split_file: Path | None, classes: str,
-            json_path: Path | None, plots_dir: Path | None, legacy_devkit: bool) -> None:
+def command(gt_dir: Path, det_dir: Path, split_file: Path | None, seqmap: Path | None,
+            classes: str, json_path: Path | None, plots_dir: Path | None,
+            legacy_devkit: bool) -> None:
+    from roadsight.core.errors import RoadsightError
     from roadsight.formats.kitti_object import read_split
-    from roadsight.metrics.kitti_object import evaluate_kitti_object
+    from roadsight.formats.kitti_tracking import CONVERSION_NOTE, KittiTrackingRoot
+    from roadsight.metrics.kitti_object import evaluate_kitti_object, label_dir_of
 
-    frames = read_split(split_file) if split_file is not None else None
-    result = evaluate_kitti_object(gt_dir, det_dir, frames=frames, classes=_classes(classes),
-                                   legacy_devkit=legacy_devkit)
+    tracking = KittiTrackingRoot(gt_dir).label_dir.is_dir() and not (
+        gt_dir.name == "label_2" or (gt_dir / "label_2").is_dir()
+        or (gt_dir / "training" / "label_2").is_dir())
+    if tracking:
+        from roadsight.metrics.tracking import per_frame_ap
+
+        if split_file is not None:
+            raise RoadsightError("--split is for object data; choose tracking sequences with "
+                                 "--seqmap")
+        click.echo(CONVERSION_NOTE)
+        result = per_frame_ap(gt_dir, det_dir, seqmap, _classes(classes), legacy_devkit)
+    else:
+        if seqmap is not None:
+            raise RoadsightError(f"--seqmap is for tracking data, but {label_dir_of(gt_dir)} "
+                                 "is object data")
+        frames = read_split(split_file) if split_file is not None else None
+        result = evaluate_kitti_object(gt_dir, det_dir, frames=frames,
+                                       classes=_classes(classes), legacy_devkit=legacy_devkit)
     click.echo(result.table())
     if json_path is not None:
         atomic_write_text(json_path, json.dumps(result.to_json_dict(), indent=2) + "\n")
