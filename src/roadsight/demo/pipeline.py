@@ -8,7 +8,7 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from roadsight.core.errors import RoadsightError
-from roadsight.demo import stages_detection, stages_detector, stages_drive
+from roadsight.demo import stages_detection, stages_detector, stages_drive, stages_tracking
 from roadsight.demo.report import write_report
 from roadsight.demo.runner import Stage, StageOutcome, run_stages
 
@@ -23,6 +23,8 @@ class Budget:
     detector_preset: str
     detector_steps: int
     detector_estimate_s: float
+    tracking_sequences: int
+    tracking_frames: int
     steering_frames: int
     steering_steps: int
     lane_seeds: tuple[int, ...]
@@ -32,11 +34,13 @@ class Budget:
 BUDGETS = {
     "small": Budget("small", object_frames=300, object_size=(624, 188),
                     detector_preset="synth-cpu-10m", detector_steps=0, detector_estimate_s=600,
+                    tracking_sequences=4, tracking_frames=60,
                     steering_frames=1500, steering_steps=1000,
                     lane_seeds=(1000, 1001, 1002, 1003, 1004), lane_steps=200),
     "full": Budget("full", object_frames=7481, object_size=None,
                    detector_preset="squeezenet-v1", detector_steps=0,
-                   detector_estimate_s=6 * 3600, steering_frames=8035,
+                   detector_estimate_s=6 * 3600, tracking_sequences=21, tracking_frames=300,
+                   steering_frames=8035,
                    steering_steps=10000, lane_seeds=tuple(range(1000, 1020)), lane_steps=1000),
 }
 
@@ -71,6 +75,16 @@ def build_stages(budget: Budget, out_dir: Path, seed: int, workers: int) -> list
         Stage("detector-eval", "evaluate, draw and export the detector (ONNX parity)",
               lambda f: stages_detector.evaluate_detector(f, kitti, best_checkpoint()),
               estimate_s=60),
+        Stage("synth-tracking", "synthesise KITTI tracking sequences",
+              lambda f: stages_tracking.synth_tracking(
+                  f, budget.tracking_sequences, budget.tracking_frames, seed, workers,
+                  budget.object_size),
+              estimate_s=budget.tracking_sequences * budget.tracking_frames / 5),
+        Stage("tracking", "per-frame AP and SORT vs our tracker (TrackEval)",
+              lambda f: stages_tracking.tracking_eval(
+                  f, out_dir / "synth-tracking" / "kitti" / "training", best_checkpoint(),
+                  seed),
+              estimate_s=120),
         Stage("synth-steering", "record a synthetic drive as a Udacity log",
               lambda f: stages_drive.synth_steering(f, budget.steering_frames, seed, workers),
               estimate_s=budget.steering_frames / 15),

@@ -99,10 +99,37 @@ def _lane_keeping(report: Report, outcome: StageOutcome) -> None:
                  [[r[0], r[1], r[2], round(r[3], 2), round(r[4], 3)] for r in summary["rows"]])
 
 
+def _synth_tracking(report: Report, outcome: StageOutcome) -> None:
+    summary = outcome.summary
+    report.heading("Synthetic world: KITTI tracking sequences")
+    report.text(f"{sum(len(v) for v in summary['split'].values())} sequences of "
+                f"{summary['frames']} frames; split {summary['split']}.")
+    report.image(outcome.folder / "preview.png", alt="frames of synthetic sequences")
+
+
+def _tracking(report: Report, outcome: StageOutcome) -> None:
+    summary = outcome.summary
+    report.heading("Video: per-frame AP on the tracking validation frames (Table 4.1 style)")
+    report.text(f"Base = the still-image detector alone on every frame of the val sequences "
+                f"{summary['sequences']}; {summary['note']}.")
+    report.table(AP_HEADER, summary["ap_rows"], caption="Base row, AP in percent")
+    report.text("Source document, Table 4.1 (VGG16, real KITTI): Base 85.6, D 86.7, F 88.5, "
+                "F&D 89.3 mAP. The LSTM variants (roadsight video train) are not trained in the "
+                "small demo: caching the frozen detector's candidates alone exceeds its CPU "
+                "budget.", note=True)
+    report.heading("Multi-object tracking: SORT vs ours (TrackEval, KITTI 2D)")
+    report.table(["detections", "tracker", "class", "HOTA", "DetA", "AssA", "MOTA", "IDSW",
+                  "IDF1"], summary["tracking_rows"])
+    report.text("Published reference (real KITTI, strong detections): OC-SORT Car HOTA 76.5 / "
+                "MOTA 90.3, Pedestrian 54.7 / 65.1.", note=True)
+    report.image(summary["clip"], alt="annotated tracking clip")
+
+
 SECTIONS = {"synth-object": _synth_object, "simulated-detector": _simulated_detector,
             "detector-train": _detector_train, "detector-eval": _detector_eval,
             "synth-steering": _synth_steering, "steering-table": _steering_table,
-            "lane-keeping": _lane_keeping}
+            "lane-keeping": _lane_keeping, "synth-tracking": _synth_tracking,
+            "tracking": _tracking}
 
 
 def write_report(path: Path, outcomes: list[StageOutcome], budget: str, seed: int,
