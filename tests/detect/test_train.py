@@ -74,3 +74,45 @@ def test_kmeans_anchors_are_computed_and_saved_when_unset(tiny_kitti, tiny_confi
     assert len(saved) == 2 and saved == resolved.model.anchors
     # The shapes come from the cars: 20–32 px wide at the 96×48 input.
     assert all(15 <= w <= 35 for w, _ in saved)
+
+
+def test_cosine_schedule_warms_up_then_decays_to_zero() -> None:
+    from roadsight.detect.train import lr_lambda
+
+    config = apply_overrides(DetectConfig(), ["optim.schedule=cosine", "optim.warmup_steps=10",
+                                              "loop.steps=110"])
+    factor = lr_lambda(config)
+    assert factor(0) == 0.1  # warm-up: (step + 1) / warmup_steps
+    assert factor(10) == 1.0
+    assert abs(factor(60) - 0.5) < 1e-12
+    assert factor(110) < 1e-12
+    step = lr_lambda(DetectConfig())  # the document's: halved every 10k steps
+    assert step(9999) == 1.0 and step(10000) == 0.5
+
+
+def test_adamw_decays_weights_but_not_batchnorm_or_biases(tiny_config) -> None:
+    from roadsight.detect.model import build_detector
+    from roadsight.detect.train import make_optimizer
+
+    model = build_detector(tiny_config())
+    config = apply_overrides(DetectConfig(), ["optim.name=adamw", "optim.weight_decay=0.05"])
+    optimizer = make_optimizer(config, model)
+    assert isinstance(optimizer, torch.optim.AdamW)
+    decayed, plain = optimizer.param_groups
+    assert decayed["weight_decay"] == 0.05 and plain["weight_decay"] == 0.0
+    assert all(p.ndim == 4 for p in decayed["params"])
+    assert sum(p.numel() for g in optimizer.param_groups for p in g["params"]) \
+        == sum(p.numel() for p in model.parameters())
+
+
+def test_every_preset_loads_and_the_demo_preset_fits_the_issue() -> None:
+    from roadsight.detect.config import PRESET_DIR, load_detect_config
+
+    presets = sorted(PRESET_DIR.glob("*.yaml"))
+    assert len(presets) >= 13
+    for path in presets:
+        load_detect_config(path)  # unknown keys or wrong types raise ConfigError
+    demo = load_detect_config("synth-cpu-10m")
+    assert demo.model.backbone.name.startswith("squeezenet")
+    assert demo.model.input_size[0] >= 624 and demo.model.input_size[1] >= 192
+    assert demo.model.backbone.weights is None  # from scratch: nothing to download

@@ -87,14 +87,22 @@ def split_anchors_by_scale(anchors: list[list[float]], strides: list[int]) -> li
 class AnchorGrid(nn.Module):
     """Anchor boxes for every cell of every prediction map, in the head's output order.
 
-    ``shapes[g]`` is a ``(K_g, 2)`` tensor of (w, h). For a map of ``h×w`` cells on an image of
-    ``H×W`` pixels, cell (i, j) has centre ``((j + 0.5)·W/w, (i + 0.5)·H/h)``; the boxes are
-    ordered (row, column, anchor), matching the head's ``(N, K·D, h, w) -> (N, h·w·K, D)``.
+    ``shapes[g]`` is a ``(K_g, 2)`` tensor of (w, h). With the map's ``strides[g]`` and
+    ``offsets[g]`` (the backbone's receptive-field geometry), cell (i, j) has centre
+    ``(offset + j·stride, offset + i·stride)``: the anchor sits where the cell's features look.
+    Without them, a map of ``h×w`` cells on an ``H×W`` image is spread evenly,
+    ``((j + 0.5)·W/w, (i + 0.5)·H/h)``. The boxes are ordered (row, column, anchor), matching
+    the head's ``(N, K·D, h, w) -> (N, h·w·K, D)``.
     """
 
-    def __init__(self, shapes: list[np.ndarray]) -> None:
+    def __init__(self, shapes: list[np.ndarray], strides: list[int] | None = None,
+                 offsets: list[float] | None = None) -> None:
         super().__init__()
         self.num_groups = len(shapes)
+        if (strides is None) != (offsets is None) or (
+                strides is not None and not len(strides) == len(offsets) == len(shapes)):
+            raise ValueError("give a stride and an offset for every map, or neither")
+        self.strides, self.offsets = strides, offsets
         for g, s in enumerate(shapes):
             self.register_buffer(f"shapes{g}", torch.as_tensor(s, dtype=torch.float32),
                                  persistent=False)
@@ -109,8 +117,13 @@ class AnchorGrid(nn.Module):
         for g, (h, w) in enumerate(feature_sizes):
             shapes = getattr(self, f"shapes{g}")
             device = shapes.device
-            cy = (torch.arange(h, device=device, dtype=torch.float32) + 0.5) * (image_h / h)
-            cx = (torch.arange(w, device=device, dtype=torch.float32) + 0.5) * (image_w / w)
+            rows = torch.arange(h, device=device, dtype=torch.float32)
+            cols = torch.arange(w, device=device, dtype=torch.float32)
+            if self.strides is None:
+                cy, cx = (rows + 0.5) * (image_h / h), (cols + 0.5) * (image_w / w)
+            else:
+                stride, offset = self.strides[g], self.offsets[g]
+                cy, cx = offset + rows * stride, offset + cols * stride
             yy, xx = torch.meshgrid(cy, cx, indexing="ij")
             centres = torch.stack([xx, yy], dim=-1).reshape(h * w, 1, 2)  # (hw, 1, 2)
             half = shapes.reshape(1, -1, 2) / 2  # (1, K, 2)

@@ -5,6 +5,10 @@ forward gives an ordered dict ``{tap: feature map}`` and which knows each tap's 
 and stride. Layers after the deepest requested tap are dropped, so a detector never pays for
 a classifier tail it does not use.
 
+Each tap also knows where its cells look: ``offsets[tap]`` is the input-pixel centre of the
+receptive field of cell 0 (cell j's is ``offsets + j * strides``), from the convolution and
+pooling arithmetic of the layers before it. Anchors are placed there (``detect.anchors``).
+
 Tap names follow the field: VGG's ``conv4_3``/``conv5_3``/``conv6`` (SSD), ResNet's
 ``layer1..layer4``, SqueezeNet's ``fire2..fire11``, MobileNet V1's ``conv0..conv13``, and
 ``c3/c4/c5`` (strides 8/16/32, the FPN convention) for the torchvision MobileNets.
@@ -56,6 +60,14 @@ class Backbone(nn.Module):
         self.stages = nn.ModuleDict((stage.name, stage.module) for stage in kept)
         self.channels = {stage.name: stage.channels for stage in kept if stage.name in taps}
         self.strides = {stage.name: stage.stride for stage in kept if stage.name in taps}
+        geometry = receptive_geometry([stage.module for stage in kept])
+        for stage, (stride, _) in zip(kept, geometry, strict=True):
+            if stride != stage.stride:
+                raise ValueError(f"backbone {name!r}: layers of {stage.name} give stride "
+                                 f"{stride}, declared {stage.stride}")
+        self.offsets = {stage.name: offset for stage, (_, offset) in zip(kept, geometry,
+                                                                          strict=True)
+                        if stage.name in taps}
 
     def forward(self, x: Tensor) -> OrderedDict[str, Tensor]:
         found: dict[str, Tensor] = {}
@@ -64,6 +76,35 @@ class Backbone(nn.Module):
             if name in self.channels:
                 found[name] = x
         return OrderedDict((tap, found[tap]) for tap in self.taps)
+
+
+def _pair(value: int | tuple[int, ...]) -> int:
+    """Horizontal component of a conv/pool size (our grids are square in their arithmetic)."""
+    return value if isinstance(value, int) else value[-1]
+
+
+def receptive_geometry(stages: list[nn.Module]) -> list[tuple[int, float]]:
+    """``(stride, centre of cell 0)`` in input pixels after each stage, from layer arithmetic.
+
+    A layer with kernel k, stride s, padding p, dilation d puts its output cell i over input
+    cells ``s·i - p + d·(k-1)/2``; composing these from pixel 0's centre (0.5: pixel 0 spans
+    [0, 1]) gives each map's cell-0 centre. ResNet's ``downsample`` branch repeats its block's
+    geometry in parallel, so it is skipped; every other parallel branch (fire expands,
+    residual identities) keeps the centre and has stride 1.
+    """
+    stride, offset = 1, 0.5
+    out = []
+    for stage in stages:
+        for name, layer in stage.named_modules():
+            if "downsample" in name.split("."):
+                continue
+            if isinstance(layer, nn.Conv2d | nn.MaxPool2d):
+                k, s = _pair(layer.kernel_size), _pair(layer.stride)
+                p, d = _pair(layer.padding), _pair(layer.dilation)
+                offset += stride * (d * (k - 1) / 2 - p)
+                stride *= s
+        out.append((stride, offset))
+    return out
 
 
 def torchvision_state_dict(arch: str) -> dict[str, Tensor]:

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 from roadsight.core.config import load_config
 from roadsight.core.errors import ConfigError
@@ -69,8 +70,16 @@ class DataConfig:
 
 @dataclass
 class OptimConfig:
-    """SGD with momentum, lr multiplied by ``lr_gamma`` every ``lr_step`` steps."""
+    """The optimizer and its lr schedule.
 
+    The document's: SGD with momentum, lr multiplied by ``lr_gamma`` every ``lr_step`` steps.
+    ``name: adamw`` (``momentum`` is then Adam's beta1) and ``schedule: cosine`` (from ``lr``
+    after the warm-up down to 0 at the last step) are for short from-scratch budgets, where
+    a step schedule never gets to lower the lr.
+    """
+
+    name: Literal["sgd", "adamw"] = "sgd"
+    schedule: Literal["step", "cosine"] = "step"
     lr: float = 0.01
     momentum: float = 0.9
     weight_decay: float = 1e-4

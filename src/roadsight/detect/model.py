@@ -121,8 +121,10 @@ def build_detector(config: ModelConfig, weights: str | None = "config") -> Detec
     backbone = build_backbone(bb.name, bb.taps, bb.weights if weights == "config" else weights,
                               bb.batch_norm, bb.wide)
     groups = group_taps_by_stride(bb.taps, backbone.strides)
-    shapes = split_anchors_by_scale(config.anchors, [backbone.strides[g[0]] for g in groups])
-    anchors = AnchorGrid(shapes)
+    strides = [backbone.strides[g[0]] for g in groups]
+    shapes = split_anchors_by_scale(config.anchors, strides)
+    # Taps of one group share their stride and their layers' offset (same pooling history).
+    anchors = AnchorGrid(shapes, strides, [backbone.offsets[g[0]] for g in groups])
     num_classes = len(config.classes)
     prior = 0.99  # initial P(background): training starts from "nothing here"
     if config.loss.background == "ssd":

@@ -9,6 +9,7 @@ in the saved config, so the checkpoint rebuilds the same model.
 
 from __future__ import annotations
 
+import math
 from dataclasses import replace
 from pathlib import Path
 
@@ -43,13 +44,34 @@ def label_sizes(frames: DetectionFrames) -> np.ndarray:
 
 
 def lr_lambda(config: DetectConfig):
-    """Multiplier of the base lr at a step: warm-up, then ``lr_gamma`` every ``lr_step``."""
+    """Multiplier of the base lr at a step: warm-up, then ``lr_gamma`` every ``lr_step`` or
+    a cosine down to 0 at ``loop.steps``."""
     optim = config.optim
+    total = config.loop.steps
 
     def factor(step: int) -> float:
         warm = min(1.0, (step + 1) / optim.warmup_steps) if optim.warmup_steps else 1.0
+        if optim.schedule == "cosine":
+            done = min(1.0, max(0, step - optim.warmup_steps) / max(1, total - optim.warmup_steps))
+            return warm * 0.5 * (1 + math.cos(math.pi * done))
         return warm * optim.lr_gamma ** (step // optim.lr_step)
     return factor
+
+
+def make_optimizer(config: DetectConfig, model: torch.nn.Module) -> torch.optim.Optimizer:
+    """SGD with momentum (the document's) or AdamW; no weight decay on BatchNorm and biases
+    for AdamW, whose decoupled decay would otherwise shrink the normalisation scales."""
+    optim = config.optim
+    if optim.name == "sgd":
+        return torch.optim.SGD(model.parameters(), lr=optim.lr, momentum=optim.momentum,
+                               weight_decay=optim.weight_decay)
+    if optim.name == "adamw":
+        decay = [p for p in model.parameters() if p.ndim > 1]
+        rest = [p for p in model.parameters() if p.ndim <= 1]
+        return torch.optim.AdamW([{"params": decay, "weight_decay": optim.weight_decay},
+                                  {"params": rest, "weight_decay": 0.0}],
+                                 lr=optim.lr, betas=(optim.momentum, 0.999))
+    raise ValueError(f"unknown optimizer {optim.name!r} (sgd or adamw)")
 
 
 def _frames(config: DetectConfig, data: Path, split: str) -> DetectionFrames:
@@ -72,9 +94,7 @@ def train(config: DetectConfig, data: str | Path, run_dir: str | Path, *, resume
         config = replace(config, model=replace(config.model, anchors=np.round(shapes, 2)
                                                .tolist()))
     model = build_detector(config.model)
-    optimizer = torch.optim.SGD(model.parameters(), lr=config.optim.lr,
-                                momentum=config.optim.momentum,
-                                weight_decay=config.optim.weight_decay)
+    optimizer = make_optimizer(config, model)
     scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lr_lambda(config))
     batches = DetectionBatches(train_frames, config.optim.batch_size, config.seed,
                                config.data.augment)
