@@ -19,3 +19,15 @@ def test_write_creates_parent_folders(tmp_path):
     target = tmp_path / "a" / "b" / "out.txt"
     atomic_write_text(target, "hello")
     assert target.read_text() == "hello"
+
+
+def test_written_files_get_the_usual_mode_not_a_private_temp_mode(tmp_path):
+    import os
+
+    umask = os.umask(0o022)
+    try:
+        target = tmp_path / "report.html"
+        atomic_write_text(target, "<html></html>")
+        assert target.stat().st_mode & 0o777 == 0o644
+    finally:
+        os.umask(umask)
