@@ -55,6 +55,15 @@ def test_expert_stays_on_the_carracing_track_and_collects_a_log(tmp_path: Path) 
     assert np.abs(log.steering).max() <= 1 and log.steering.std() > 0
 
 
+@pytest.mark.parametrize("steps", [0, -3])
+def test_collect_refuses_zero_steps_before_creating_anything(steps: int, tmp_path: Path) -> None:
+    from roadsight.drive.carracing import collect
+
+    with pytest.raises(RoadsightError, match="at least 1"):
+        collect(tmp_path / "out", seeds=[3], steps=steps, progress=False)
+    assert not (tmp_path / "out").exists()
+
+
 @pytest.mark.slow
 def test_model_drives_carracing_from_pixels() -> None:
     from roadsight.drive.carracing import default_config, drive_episode, make_env, model_policy

@@ -77,6 +77,18 @@ def test_pi_controller_speeds_up_below_set_speed_and_command_clips() -> None:
         parse_telemetry({"speed": "1", "image": "a!b"})
 
 
+@pytest.mark.parametrize("speed", ["nan", "inf", "-inf", "1e999"])
+def test_a_non_finite_speed_is_malformed_and_keeps_the_pi_integral_finite(speed: str) -> None:
+    with pytest.raises(ValueError, match="not a finite number"):
+        parse_telemetry({"speed": speed, "image": jpeg_b64(0)})
+    driver = SimulatorDriver(model=build_model(ModelConfig(hidden=8)).eval())
+    assert driver.on_telemetry(telemetry(0) | {"speed": speed}) == (
+        "steer", {"steering_angle": "0.0", "throttle": "0.0"})
+    assert driver.controller.integral == 0.0 and driver.rejected == 1
+    _, payload = driver.on_telemetry(telemetry(1))
+    assert np.isfinite(float(payload["throttle"]))
+
+
 def free_port() -> int:
     with socket.socket() as probe:
         probe.bind(("127.0.0.1", 0))

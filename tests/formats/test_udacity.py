@@ -118,6 +118,35 @@ def test_missing_image_is_an_error_naming_the_line_unless_skipped(tmp_path: Path
     assert len(log) == 2 and log.skipped == 1 and log.line.tolist() == [1, 3]
 
 
+def test_a_log_whose_every_row_is_skipped_is_an_error_not_an_empty_log(tmp_path: Path) -> None:
+    names = make_images(tmp_path, frames(2))
+    text = "".join(f"IMG/{c},IMG/{lf},IMG/{r},0,0,0,0\n" for c, lf, r in names)
+    (tmp_path / "log.csv").write_text(text)
+    for triple in names:
+        (tmp_path / "IMG" / triple[0]).unlink()
+    with pytest.raises(FormatError, match="all 2 rows were skipped") as caught:
+        read_driving_log(tmp_path / "log.csv", skip_missing=True)
+    assert str(caught.value).startswith(str(tmp_path / "log.csv"))
+
+
+def test_empty_logs_are_refused_by_reader_and_writer(tmp_path: Path) -> None:
+    (tmp_path / "log.csv").write_text("center,left,right,steering,throttle,brake,speed\n")
+    with pytest.raises(FormatError, match="no rows"):
+        read_driving_log(tmp_path / "log.csv")
+    with pytest.raises(ValueError, match="without rows"):
+        write_driving_log(tmp_path / "out.csv", [])
+    assert not (tmp_path / "out.csv").exists()
+    header = "index,timestamp,width,height,frame_id,filename,angle,torque,speed,lat,long,alt\n"
+    (tmp_path / "interpolated.csv").write_text(header)
+    with pytest.raises(FormatError, match="no center_camera rows"):
+        read_interpolated(tmp_path / "interpolated.csv")
+    t = 1479425441182877835
+    (tmp_path / "interpolated.csv").write_text(
+        header + f"0,{t},640,480,center_camera,center/{t}.jpg,0,0,1,0,0,0\n")
+    with pytest.raises(FormatError, match="all 1 rows were skipped"):
+        read_interpolated(tmp_path / "interpolated.csv", skip_missing=True)
+
+
 @pytest.mark.parametrize(("row", "why"), [
     ("IMG/{c},IMG/{l},IMG/{r},zero,0,0,0", "steering is not a number"),
     ("IMG/{c},IMG/{l},IMG/{r},0,0,0", "expected 7 columns"),

@@ -117,9 +117,6 @@ def test_other_modes_become_the_same_pixels_in_rgb(reader: Reader, mode: str,
 
 
 @pytest.mark.parametrize("reader", READERS)
-@pytest.mark.xfail(strict=True, raises=AssertionError,
-                   reason="16-bit grey PNGs (mode I;16) are clipped at 255 by PIL's "
-                   "convert('RGB'), not scaled: a full-range image reads almost all white")
 def test_sixteen_bit_grey_is_scaled_to_eight_bits_or_refused(reader: Reader,
                                                              tmp_path: Path) -> None:
     deep = np.linspace(0, 65535, SIZE[0] * SIZE[1]).astype(np.uint16).reshape(SIZE[1], SIZE[0])
@@ -174,9 +171,6 @@ def test_kitti_reader_refuses_a_decompression_bomb(tmp_path: Path) -> None:
         read_image(path)
 
 
-@pytest.mark.xfail(strict=True, raises=Image.DecompressionBombError,
-                   reason="udacity.read_camera_image (and decode_jpeg) catch only "
-                   "OSError/ValueError/SyntaxError; PIL's DecompressionBombError escapes")
 def test_udacity_reader_refuses_a_decompression_bomb(tmp_path: Path) -> None:
     path = tmp_path / "bomb.png"
     _decompression_bomb(path)

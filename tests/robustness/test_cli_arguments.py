@@ -25,8 +25,9 @@ OUTPUT_PARAMS = {"out", "out_dir", "run_dir", "json_out", "json_path", "plots_di
                  "save", "record"}
 # Integer options that count things (must be positive) and float options that are shares.
 COUNT_PARAMS = {"frames", "n_frames", "sequences", "repeats", "workers", "objects", "steps",
-                "k", "batch_size", "calib_frames"}
-SHARE_PARAMS = {"val_fraction", "val", "test", "drop", "false_positives", "last"}
+                "k", "batch_size", "calib_frames", "threads", "width", "height", "max_frames",
+                "max_steps", "max_messages"}
+SHARE_PARAMS = {"val_fraction", "val", "test", "drop", "false_positives", "last", "recovery"}
 
 
 def _built_commands() -> list[tuple[tuple[str, ...], click.Command]]:
@@ -171,20 +172,9 @@ def _impossible_numbers(command: click.Command) -> list[tuple[click.Option, str]
 # Known bugs get less time: they are stopped once they have shown they do not refuse.
 REFUSE_WITHIN_S = 10
 KNOWN_BUG_WITHIN_S = 3
-# Bugs found by the test below, by case id: (what the case raises now, what happens).
-KNOWN_BAD_NUMBERS = {
-    "track bench --objects -3": (ValueError, "cli/track.py bench does not check --objects: "
-                                 "numpy's 'negative dimensions' ValueError escapes"),
-    "track bench --frames -3": (AssertionError, "cli/track.py bench does not check --frames: "
-                                "it measures zero frames and exits 0"),
-    "drive bench --repeats -3": (AssertionError, "cli/drive.py bench does not "
-                                 "check --repeats: it times every model, prints -0.000 ms "
-                                 "latencies and exits 0"),
-    "drive carracing collect --steps -3": (ZeroDivisionError, "drive carracing collect does "
-                                           "not check --steps: the autonomy score divides by "
-                                           "zero elapsed time, after creating an empty "
-                                           "OUT/driving_log.csv"),
-}
+# Bugs found by the test below, by case id: (what the case raises now, what happens). All
+# found so far are fixed; a new one is listed here with a strict xfail until it is.
+KNOWN_BAD_NUMBERS: dict[str, tuple[type[BaseException], str]] = {}
 
 
 def _impossible_cases() -> list[object]:

@@ -123,11 +123,7 @@ def test_data_check_with_a_corrupt_label_writes_no_json(
     assert not out.exists() and not _leftovers(tmp_path)
 
 
-@pytest.mark.parametrize(("option", "value"), [
-    pytest.param(option, value, marks=pytest.mark.xfail(
-        strict=True, raises=AssertionError, reason="cli/detect.py anchors does not check --k: "
-        "'--k -3' prints '-3 anchors', saves one anchor and exits 0"))
-    for option, value in [("--k", "0"), ("--k", "-3")]])
+@pytest.mark.parametrize(("option", "value"), [("--k", "0"), ("--k", "-3")])
 def test_detect_anchors_with_an_impossible_count_saves_nothing(
         kitti_root: Path, option: str, value: str, tmp_path: Path,
         cli: Cli) -> None:
@@ -161,18 +157,7 @@ def test_track_run_stopped_by_a_corrupt_file_leaves_only_complete_files(
 
 
 @pytest.mark.parametrize(("option", "value"), [
-    pytest.param("--drop", "1.5", marks=pytest.mark.xfail(
-        strict=True, raises=AssertionError, reason="cli/track.py perturb does not check "
-        "--drop: 1.5 writes detection files and exits 0")),
-    pytest.param("--drop", "-0.1", marks=pytest.mark.xfail(
-        strict=True, raises=AssertionError, reason="cli/track.py perturb does not check "
-        "--drop: -0.1 writes detection files and exits 0")),
-    pytest.param("--jitter", "-1", marks=pytest.mark.xfail(
-        strict=True, raises=ValueError, reason="cli/track.py perturb does not check "
-        "--jitter: numpy's 'scale < 0' ValueError escapes")),
-    pytest.param("--false-positives", "-1", marks=pytest.mark.xfail(
-        strict=True, raises=ValueError, reason="cli/track.py perturb does not check "
-        "--false-positives: numpy's 'negative dimensions' ValueError escapes")),
+    ("--drop", "1.5"), ("--drop", "-0.1"), ("--jitter", "-1"), ("--false-positives", "-1"),
 ])
 def test_track_perturb_with_an_impossible_share_writes_nothing(
         option: str, value: str, tmp_path: Path, cli: Cli) -> None:
@@ -219,9 +204,7 @@ def test_the_real_entry_point_prints_one_line_and_exits_2(
 
 @pytest.mark.parametrize(("option", "value", "extra"), [
     pytest.param("--steps", "-3", []),
-    pytest.param("--batch-size", "0", ["--steps", "1"], marks=pytest.mark.xfail(
-        strict=True, raises=AssertionError, reason="cli/detect.py train reads '--batch-size 0' "
-        "as 'not given' (batch_size or preset) and trains with the preset's batch size")),
+    pytest.param("--batch-size", "0", ["--steps", "1"]),
 ])
 def test_detect_train_with_an_impossible_number_creates_no_run(
         training_root: Path, tiny_detector: list[str], option: str, value: str,
@@ -247,3 +230,27 @@ def test_drive_train_with_an_impossible_number_creates_no_run(
                       "--set", "model.hidden=8", option, value])
     assert code == 2 and option.lstrip("-") in err
     assert not run.exists()
+
+
+@pytest.mark.parametrize(("command", "option", "value"), [
+    (["drive", "eval", "--data", "{log}"], "--last", "0"),
+    (["drive", "eval", "--data", "{log}"], "--last", "1.5"),
+    (["drive", "predict", "--data", "{log}", "--out", "{tmp}/drive.gif"], "--last", "-0.2"),
+    (["drive", "predict", "--data", "{log}", "--out", "{tmp}/drive.gif"], "--max-frames", "0"),
+    (["drive", "serve"], "--port", "70000"),
+    (["drive", "serve"], "--max-messages", "0"),
+    (["detect", "val", "--data", "{tmp}/log"], "--limit", "-1"),
+    (["detect", "predict", "{log}", "--out", "{tmp}/pred"], "--draw-score", "1.5"),
+    (["detect", "export", "--out", "{tmp}/model.onnx"], "--calib-frames", "0"),
+])
+def test_a_command_with_an_impossible_number_stops_before_loading_the_model(
+        driving_log: Path, command: list[str], option: str, value: str, tmp_path: Path,
+        cli: Cli) -> None:
+    """The number is refused by click with exit 2, naming the option, before the (here
+    unreadable) checkpoint is opened and before any output exists."""
+    model = tmp_path / "model.pt"
+    model.write_bytes(b"not a checkpoint")
+    argv = [part.format(tmp=tmp_path, log=driving_log) for part in command]
+    code, _, err = cli([*argv, option, value, "--model", str(model)])
+    assert code == 2 and option in err, err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["log", "model.pt"]

@@ -144,13 +144,8 @@ def _assert_same_columns(a: Any, b: Any) -> None:
 
 
 def _check_one(path: Path, data: bytes, read: Reader, write: Writer, counts: Counter[str],
-               compare: Callable[[Any, Any], None] = _assert_same_columns,
-               known_gap: Callable[[Any], str | None] = lambda parsed: None) -> None:
-    """FormatError (one line, naming the file) or an exact round trip through the writer.
-
-    ``known_gap`` names parsed values that cannot round-trip because of a bug that has its
-    own strict-xfail test; they are counted under that name instead of failing every run.
-    """
+               compare: Callable[[Any, Any], None] = _assert_same_columns) -> None:
+    """FormatError (one line, naming the file) or an exact round trip through the writer."""
     path.write_bytes(data)
     counts["cases"] += 1
     try:
@@ -160,9 +155,6 @@ def _check_one(path: Path, data: bytes, read: Reader, write: Writer, counts: Cou
         message = str(err)
         assert message.startswith(str(path)), message
         assert "\n" not in message and "\r" not in message, f"error is not one line: {message!r}"
-        return
-    if (gap := known_gap(parsed)) is not None:
-        counts[gap] += 1
         return
     first, second = path.with_name("written-1" + path.suffix), path.with_name("written-2"
                                                                            + path.suffix)
@@ -254,13 +246,6 @@ def _assert_same_log(a: Any, b: Any) -> None:
     assert (a.steering_unit, a.has_throttle) == (b.steering_unit, b.has_throttle)
 
 
-def _empty_log_gap(log: Any) -> str | None:
-    return EMPTY_LOG_GAP if len(log) == 0 else None
-
-
-EMPTY_LOG_GAP = "parsed as an empty log, not round-tripped (see the xfail tests below)"
-
-
 @pytest.mark.parametrize("budget", BUDGETS)
 def test_udacity_driving_log_raises_only_format_error_and_round_trips(
         budget: int, scratch: Path, fuzz_counts: defaultdict[str, Counter[str]]) -> None:
@@ -277,7 +262,7 @@ def test_udacity_driving_log_raises_only_format_error_and_round_trips(
                            lambda path, skip=skip_missing: read_driving_log(path, skip),
                            lambda path, log: write_driving_log(path, log.rows()),
                            logs[skip_missing],
-                           compare=_assert_same_log, known_gap=_empty_log_gap)
+                           compare=_assert_same_log)
 
     _fuzz(budget, near_valid_files(rows, CSV_SEPARATORS, field_split=","), body)
     for skip, counts in logs.items():
@@ -285,29 +270,29 @@ def test_udacity_driving_log_raises_only_format_error_and_round_trips(
         assert counts["parsed"] and counts["refused"]
 
 
-@pytest.mark.xfail(strict=True, raises=FormatError,
-                   reason="udacity.read_driving_log accepts a header-only csv as an empty "
-                   "log, but refuses the empty file write_driving_log writes for it")
-def test_header_only_driving_log_is_refused_or_round_trips(scratch: Path) -> None:
+@pytest.mark.parametrize(("text", "why"), [
+    ("", "no rows"),
+    ("\n \n", "no rows"),
+    ("center,left,right,steering,throttle,brake,speed\n", "no rows"),
+])
+def test_a_driving_log_without_rows_is_refused_naming_the_file(text: str, why: str,
+                                                               scratch: Path) -> None:
+    """The one rule for empty logs: reading one is a FormatError (nothing may train on zero
+    frames), so writing one is refused too and every log the writer writes reads back."""
     path = scratch / "driving_log.csv"
-    path.write_text("center,left,right,steering,throttle,brake,speed\n")
-    try:
-        log = read_driving_log(path)
-    except FormatError:
-        return
-    write_driving_log(scratch / "again.csv", log.rows())
-    assert len(read_driving_log(scratch / "again.csv")) == 0
+    path.write_text(text)
+    with pytest.raises(FormatError, match=why) as caught:
+        read_driving_log(path)
+    assert str(caught.value).startswith(str(path))
+    with pytest.raises(ValueError, match="without rows"):
+        write_driving_log(scratch / "again.csv", [])
+    assert not (scratch / "again.csv").exists()
 
 
-@pytest.mark.xfail(strict=True, raises=FormatError,
-                   reason="udacity.read_driving_log(skip_missing=True) returns an "
-                   "empty log when every row's images are missing; its written form is refused")
-def test_driving_log_with_every_image_missing_is_refused_or_round_trips(scratch: Path) -> None:
+def test_driving_log_with_every_image_missing_is_refused_even_when_skipping(
+        scratch: Path) -> None:
     path = scratch / "driving_log.csv"
-    path.write_text("a.jpg,b.jpg,c.jpg,0,0,0,0\n")
-    try:
-        log = read_driving_log(path, skip_missing=True)
-    except FormatError:
-        return
-    write_driving_log(scratch / "again.csv", log.rows())
-    assert len(read_driving_log(scratch / "again.csv", skip_missing=True)) == 0
+    path.write_text("a.jpg,b.jpg,c.jpg,0,0,0,0\nd.jpg,e.jpg,f.jpg,0,0,0,0\n")
+    with pytest.raises(FormatError, match="all 2 rows were skipped") as caught:
+        read_driving_log(path, skip_missing=True)
+    assert str(caught.value).startswith(str(path))

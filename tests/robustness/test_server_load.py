@@ -93,19 +93,12 @@ def test_driver_answers_every_malformed_kind_with_a_safe_steer() -> None:
 
 
 @pytest.mark.parametrize("speed", ["nan", "inf"])
-@pytest.mark.xfail(strict=True, raises=AssertionError, reason="drive/serve.py parse_telemetry "
-                   "accepts speed 'nan'/'inf' (float() of the string): the PI integral becomes "
-                   "NaN and every later answer has throttle 'nan' until the client reconnects")
 def test_a_non_finite_speed_does_not_poison_later_answers(speed: str) -> None:
     driver = SimulatorDriver(model=_model())
     driver.on_telemetry({"speed": speed, "image": GOOD_IMAGE})
     assert _finite_steer(*driver.on_telemetry({"speed": "5", "image": GOOD_IMAGE}))
 
 
-@pytest.mark.xfail(strict=True, raises=Image.DecompressionBombError,
-                   reason="drive/serve.py SimulatorDriver.on_telemetry catches FormatError, "
-                   "ValueError, TypeError, KeyError; decode_jpeg lets PIL's "
-                   "DecompressionBombError through, so the message is never answered")
 def test_a_decompression_bomb_frame_is_answered_with_a_safe_steer() -> None:
     driver = SimulatorDriver(model=_model())
     assert driver.on_telemetry({"speed": "5", "image": _png_bomb_b64()}) == ("steer",

@@ -11,7 +11,7 @@ DEFAULT_PRESETS = ("squeezenet-v1", "squeezenet-v2", "squeezenet-v2-3tap", "mobi
 @click.command(context_settings=CONTEXT)
 @click.option("--presets", default=",".join(DEFAULT_PRESETS), show_default=True,
               help="Comma-separated presets from configs/detect ('all' for every preset).")
-@click.option("--repeats", default=10, show_default=True,
+@click.option("--repeats", type=click.IntRange(min=1), default=10, show_default=True,
               help="Timed runs per network and runtime (median reported), after 2 warm-ups.")
 @click.option("--int8/--no-int8", default=True, show_default=True,
               help="Also time static INT8 onnxruntime models of our presets.")

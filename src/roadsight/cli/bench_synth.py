@@ -6,7 +6,7 @@ import click
 
 
 @click.command("synth")
-@click.option("--frames", type=int, default=20, show_default=True,
+@click.option("--frames", type=click.IntRange(min=1), default=20, show_default=True,
               help="Frames to time (after building the mesh prototypes and one warm-up frame).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Seed of the frames.")
 def command(frames: int, seed: int) -> None:
@@ -15,9 +15,6 @@ def command(frames: int, seed: int) -> None:
     Prints the speed of generating a frame (scene, render, labels) in wall-clock and CPU
     time, and of generating and writing it (PNG image + label file).
     """
-    from roadsight.core.errors import RoadsightError
     from roadsight.synth.benchmark import benchmark
 
-    if frames < 1:
-        raise RoadsightError(f"--frames must be at least 1, not {frames}")
     click.echo(benchmark(frames, seed).table())

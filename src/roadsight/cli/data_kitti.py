@@ -18,7 +18,8 @@ _ROOT = click.Path(exists=True, file_okay=False, path_type=Path)
 
 @click.command("split")
 @click.option("--root", type=_ROOT, required=True, help=_ROOT_HELP)
-@click.option("--val-fraction", type=float, default=0.3, show_default=True,
+@click.option("--val-fraction", type=click.FloatRange(0, 1, min_open=True, max_open=True),
+              default=0.3, show_default=True,
               help="Share of the frames that go to the validation split (the source "
                    "document's 70/30 split is the default).")
 @click.option("--seed", type=int, default=0, show_default=True,

@@ -9,6 +9,8 @@ import click
 _OUT = click.Path(file_okay=False, path_type=Path)
 _SEED_HELP = "Random seed: the same seed and options always give the same files."
 _WORKERS_HELP = "Worker processes (the output does not depend on it, only the speed)."
+# Counts and sizes are checked by click, before any file is written.
+_COUNT = click.IntRange(min=1)
 
 
 @click.group("synth")
@@ -20,15 +22,15 @@ def synth() -> None:
 @click.option("--out", type=_OUT, required=True,
               help="Folder to write: OUT/training/{image_2,label_2,calib} and "
                    "OUT/ImageSets/{train,val}.txt (70/30).")
-@click.option("--frames", type=int, default=100, show_default=True,
+@click.option("--frames", type=_COUNT, default=100, show_default=True,
               help="Number of frames (each one a new street).")
 @click.option("--seed", type=int, default=0, show_default=True, help=_SEED_HELP)
-@click.option("--workers", type=int, default=1, show_default=True, help=_WORKERS_HELP)
-@click.option("--width", type=int, default=None,
+@click.option("--workers", type=_COUNT, default=1, show_default=True, help=_WORKERS_HELP)
+@click.option("--width", type=_COUNT, default=None,
               help="Image width in pixels (default KITTI's 1242; the principal point scales).")
-@click.option("--height", type=int, default=None,
+@click.option("--height", type=_COUNT, default=None,
               help="Image height in pixels (default KITTI's 375).")
-@click.option("--focal", type=float, default=None,
+@click.option("--focal", type=click.FloatRange(min=0, min_open=True), default=None,
               help="Focal length in pixels (default KITTI's 721.5, scaled with --width).")
 def object_command(out: Path, frames: int, seed: int, workers: int, width: int | None,
                    height: int | None, focal: float | None) -> None:
@@ -45,14 +47,14 @@ def object_command(out: Path, frames: int, seed: int, workers: int, width: int |
 @click.option("--out", type=_OUT, required=True,
               help="Folder to write: OUT/training/{image_02/SSSS,label_02/SSSS.txt} and the "
                    "seqmaps evaluate_tracking.seqmap.{training_minus_val,val}.")
-@click.option("--sequences", type=int, default=4, show_default=True,
+@click.option("--sequences", type=_COUNT, default=4, show_default=True,
               help="Number of sequences (each a drive along its own street).")
-@click.option("--frames", type=int, default=100, show_default=True,
+@click.option("--frames", type=_COUNT, default=100, show_default=True,
               help="Frames per sequence (10 frames per second, as KITTI).")
 @click.option("--seed", type=int, default=0, show_default=True, help=_SEED_HELP)
-@click.option("--workers", type=int, default=1, show_default=True, help=_WORKERS_HELP)
-@click.option("--width", type=int, default=None, help="Image width in pixels (default 1242).")
-@click.option("--height", type=int, default=None, help="Image height in pixels (default 375).")
+@click.option("--workers", type=_COUNT, default=1, show_default=True, help=_WORKERS_HELP)
+@click.option("--width", type=_COUNT, default=None, help="Image width in pixels (default 1242).")
+@click.option("--height", type=_COUNT, default=None, help="Image height in pixels (default 375).")
 def tracking_command(out: Path, sequences: int, frames: int, seed: int, workers: int,
                      width: int | None, height: int | None) -> None:
     """KITTI tracking layout: image sequences, 17-field labels with track ids, seqmaps."""
@@ -68,10 +70,10 @@ def tracking_command(out: Path, sequences: int, frames: int, seed: int, workers:
 @synth.command("steering")
 @click.option("--out", type=_OUT, required=True,
               help="Folder to write: OUT/driving_log.csv and OUT/IMG/{center,left,right}_*.jpg.")
-@click.option("--frames", type=int, default=1000, show_default=True,
+@click.option("--frames", type=_COUNT, default=1000, show_default=True,
               help="Number of log rows (one per 0.1 s of driving).")
 @click.option("--seed", type=int, default=0, show_default=True, help=_SEED_HELP)
-@click.option("--workers", type=int, default=1, show_default=True, help=_WORKERS_HELP)
+@click.option("--workers", type=_COUNT, default=1, show_default=True, help=_WORKERS_HELP)
 def steering_command(out: Path, frames: int, seed: int, workers: int) -> None:
     """Udacity simulator recording: 320x160 centre/left/right JPEGs and driving_log.csv."""
     from roadsight.synth.steering_set import write_steering_set
@@ -84,7 +86,7 @@ def steering_command(out: Path, frames: int, seed: int, workers: int) -> None:
 @click.argument("root", type=click.Path(exists=True, file_okay=False, path_type=Path))
 @click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
               help="PNG file to write the contact sheet to.")
-@click.option("--frames", type=int, default=12, show_default=True,
+@click.option("--frames", type=_COUNT, default=12, show_default=True,
               help="Number of frames on the sheet, spread evenly over the data set.")
 def preview(root: Path, out: Path, frames: int) -> None:
     """Draw a contact sheet of ROOT: frames with boxes, or steering values.

@@ -32,7 +32,8 @@ def _size(text: str) -> tuple[int, int]:
 @group.command(context_settings=CONTEXT)
 @click.option("--data", required=True, type=click.Path(file_okay=False),
               help="KITTI object root (DIR/training/label_2 or DIR/label_2).")
-@click.option("--k", default=9, show_default=True, help="Number of anchor shapes.")
+@click.option("--k", type=click.IntRange(min=1), default=9, show_default=True,
+              help="Number of anchor shapes.")
 @click.option("--distance", type=click.Choice(["iou", "euclidean"]), default="iou",
               show_default=True, help="k-means distance: 1 - IoU (YOLOv2) or Euclidean on (w, h).")
 @click.option("--config", "preset", default="squeezenet-v1", show_default=True,
@@ -78,9 +79,12 @@ def anchors(data: str, k: int, distance: str, preset: str, split: str, save: str
 @click.option("--data", required=True, type=click.Path(file_okay=False),
               help="KITTI object root; trains on ImageSets/train.txt, validates on val.txt "
                    "(every frame for a missing split).")
-@click.option("--steps", type=int, default=None, help="Optimizer steps (preset: 50000).")
-@click.option("--batch-size", type=int, default=None, help="Images per step (preset: 20).")
-@click.option("--lr", type=float, default=None, help="Base learning rate (preset: 0.01).")
+@click.option("--steps", type=click.IntRange(min=1), default=None,
+              help="Optimizer steps (preset: 50000).")
+@click.option("--batch-size", type=click.IntRange(min=1), default=None,
+              help="Images per step (preset: 20).")
+@click.option("--lr", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="Base learning rate (preset: 0.01).")
 @click.option("--weights", default=None,
               help="Backbone start: imagenet (torchvision weights API), none, or a state-dict "
                    "PATH. Default: the preset's (imagenet).")
@@ -110,8 +114,9 @@ def train(preset: str, data: str, steps: int | None, batch_size: int | None, lr:
     if steps is not None:
         config = dataclasses.replace(config, loop=dataclasses.replace(config.loop, steps=steps))
     optim = config.optim
-    optim = dataclasses.replace(optim, batch_size=batch_size or optim.batch_size,
-                                lr=lr if lr is not None else optim.lr)
+    optim = dataclasses.replace(optim,
+                                batch_size=optim.batch_size if batch_size is None else batch_size,
+                                lr=optim.lr if lr is None else lr)
     config = dataclasses.replace(config, optim=optim,
                                  seed=seed if seed is not None else config.seed)
     if weights is not None:
@@ -141,7 +146,8 @@ def train(preset: str, data: str, steps: int | None, batch_size: int | None, lr:
               help="KITTI object root with labels.")
 @click.option("--split", default="val", show_default=True,
               help="ImageSets split ('all' for every frame; 'all' is used if missing).")
-@click.option("--limit", default=0, show_default=True, help="Only the first N frames (0: all).")
+@click.option("--limit", type=click.IntRange(min=0), default=0, show_default=True,
+              help="Only the first N frames (0: all).")
 @click.option("--out", default=None, type=click.Path(file_okay=False),
               help="Also write the KITTI result files to OUT/data/ and the error gallery "
                    "(false positives, misses, poor localization, confusions) to OUT/gallery/.")
@@ -169,7 +175,9 @@ def val(model_path: str, data: str, split: str, limit: int, out: str | None,
 
         for i, labels in enumerate(rows):
             write_results(Path(out) / "data" / f"{frames.frame_ids[i]}.txt", labels)
-        thresholds = {name: cells["moderate"].score_threshold or 0.5
+        # None: no detection was kept for the class; a threshold of 0.0 is a real one.
+        thresholds = {name: 0.5 if cells["moderate"].score_threshold is None
+                      else cells["moderate"].score_threshold
                       for name, cells in result.classes.items()}
         counts = write_gallery(Path(out) / "gallery", [frames.labels(i) for i in
                                                        range(len(rows))], rows, frames.image,
@@ -194,7 +202,7 @@ def val(model_path: str, data: str, split: str, limit: int, out: str | None,
 @click.option("--out", default="runs/detect/predict", show_default=True,
               type=click.Path(file_okay=False),
               help="Writes OUT/data/*.txt (KITTI results) and OUT/images/*.png (drawn).")
-@click.option("--draw-score", default=0.3, show_default=True,
+@click.option("--draw-score", type=click.FloatRange(0, 1), default=0.3, show_default=True,
               help="Draw only boxes at or above this score (all are written to data/).")
 @click.option("--device", default="cpu", show_default=True, help="cpu, cuda or auto.")
 def predict(model_path: str, source: str, out: str, draw_score: float, device: str) -> None:
@@ -218,12 +226,13 @@ def predict(model_path: str, source: str, out: str, draw_score: float, device: s
 @click.option("--format", "fmt", type=click.Choice(["onnx"]), default="onnx", show_default=True,
               help="Export format.")
 @click.option("--out", required=True, type=click.Path(dir_okay=False), help="Output file.")
-@click.option("--opset", default=17, show_default=True, help="ONNX opset version.")
+@click.option("--opset", type=click.IntRange(min=1), default=17, show_default=True,
+              help="ONNX opset version.")
 @click.option("--int8", is_flag=True, help="Also quantize to static INT8 (needs --calib); "
                                           "writes OUT with .int8.onnx.")
 @click.option("--calib", type=click.Path(file_okay=False), default=None,
               help="KITTI root or image folder whose frames calibrate the INT8 ranges.")
-@click.option("--calib-frames", default=16, show_default=True,
+@click.option("--calib-frames", type=click.IntRange(min=1), default=16, show_default=True,
               help="Number of calibration frames.")
 def export(model_path: str, fmt: str, out: str, opset: int, int8: bool, calib: str | None,
            calib_frames: int) -> None:

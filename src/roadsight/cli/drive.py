@@ -13,6 +13,10 @@ import click
 from roadsight.core.errors import ConfigError, RoadsightError
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
+# Counts and shares are checked by click, before anything is loaded or created.
+COUNT = click.IntRange(min=1)
+SPLIT_SHARE = click.FloatRange(0, 1, max_open=True)  # a held-out block: 0 = none
+LAST_SHARE = click.FloatRange(0, 1, min_open=True)  # the evaluated block: never empty
 
 
 @click.group(name="drive", context_settings=CONTEXT,
@@ -65,13 +69,14 @@ def _common_train_options(function):
                      help="Feature extractor: the document's simulator CNN, frozen VGG16 fc1, "
                      "or NVIDIA PilotNet."),
         click.option("--weights", help="vgg16 only: 'imagenet' or a state-dict PATH."),
-        click.option("--steps", type=int, help="Optimizer steps (one N x M batch each)."),
+        click.option("--steps", type=COUNT, help="Optimizer steps (one N x M batch each)."),
         click.option("--seed", type=int, help="Seed for init, sampling and augmentation."),
-        click.option("--test", type=float, help="Last fraction of rows held out for testing."),
-        click.option("--val", type=float, help="Fraction before the test block for validation "
-                     "(best.pt by validation MAE)."),
+        click.option("--test", type=SPLIT_SHARE,
+                     help="Last fraction of rows held out for testing."),
+        click.option("--val", type=SPLIT_SHARE, help="Fraction before the test block for "
+                     "validation (best.pt by validation MAE)."),
         click.option("--device", help="cpu, cuda, cuda:1 or auto."),
-        click.option("--threads", type=int, help="torch CPU threads (1 is fastest for the "
+        click.option("--threads", type=COUNT, help="torch CPU threads (1 is fastest for the "
                      "simulator CNN on a shared machine)."),
         click.option("--skip-missing", is_flag=True, default=None,
                      help="Drop log rows whose images are missing (counted) instead of failing."),
@@ -121,7 +126,7 @@ def train(data, config_path, backbone, weights, steps, seed, test, val, device, 
               help="Checkpoint(s) (.pt); repeat for one table row per model.")
 @click.option("--data", required=True, type=click.Path(exists=True),
               help="Log to evaluate: driving_log.csv, interpolated.csv or its folder.")
-@click.option("--last", type=float, default=1.0, show_default=True,
+@click.option("--last", type=LAST_SHARE, default=1.0, show_default=True,
               help="Evaluate only the last fraction of rows (0.2 = the default test block).")
 @click.option("--skip-missing", is_flag=True, help="Drop rows whose images are missing.")
 @click.option("--json", "json_out", type=click.Path(dir_okay=False),
@@ -139,8 +144,6 @@ def val(models, data, last, skip_missing, json_out, plot) -> None:
     from roadsight.drive.models import TABLE_ROWS
     from roadsight.formats.udacity import read_steering_log
 
-    if not 0 < last <= 1:
-        raise RoadsightError(f"--last {last}: must be in (0, 1]")
     log = read_steering_log(data, skip_missing=skip_missing)
     log = log[round(len(log) * (1 - last)):]
     rows, payload = [], []
@@ -197,16 +200,17 @@ def compare(data, config_path, backbone, weights, steps, seed, test, val, device
               help="Trained checkpoint (.pt) that steers the car.")
 @click.option("--host", default="127.0.0.1", show_default=True,
               help="Address to bind; loopback unless you mean to expose it.")
-@click.option("--port", type=int, default=4567, show_default=True,
+@click.option("--port", type=click.IntRange(1, 65535), default=4567, show_default=True,
               help="The simulator connects to port 4567.")
-@click.option("--speed", type=float, default=9.0, show_default=True,
+@click.option("--speed", type=click.FloatRange(min=0), default=9.0, show_default=True,
               help="Set speed (mph) held by the PI controller.")
 @click.option("--throttle", type=click.Choice(["pi", "model"]), default="pi", show_default=True,
               help="Throttle from the PI speed loop or from the model's throttle output.")
 @click.option("--record", type=click.Path(file_okay=False),
               help="Save every received frame and the commands as a driving log in this folder.")
-@click.option("--max-messages", type=int, help="Stop after this many telemetry messages.")
-@click.option("--timeout", "timeout_s", type=float, help="Stop after this many seconds.")
+@click.option("--max-messages", type=COUNT, help="Stop after this many telemetry messages.")
+@click.option("--timeout", "timeout_s", type=click.FloatRange(min=0, min_open=True),
+              help="Stop after this many seconds.")
 def serve(model_path, host, port, speed, throttle, record, max_messages, timeout_s) -> None:
     """Serve the Udacity simulator's autonomous mode (socket.io, Engine.IO 3)."""
     import logging
@@ -233,8 +237,8 @@ def carracing() -> None:
 @click.option("--out", required=True, type=click.Path(file_okay=False),
               help="Folder for driving_log.csv and IMG/ (the Udacity log format).")
 @click.option("--seeds", default="0-9", show_default=True, help="Training tracks, e.g. 0-9.")
-@click.option("--steps", type=int, default=1000, show_default=True, help="Steps per track.")
-@click.option("--recovery", type=float, default=0.02, show_default=True,
+@click.option("--steps", type=COUNT, default=1000, show_default=True, help="Steps per track.")
+@click.option("--recovery", type=click.FloatRange(0, 1), default=0.02, show_default=True,
               help="Per-step chance of a steering perturbation (recovery data).")
 @click.option("--seed", type=int, default=0, show_default=True, help="Perturbation seed.")
 def collect(out, seeds, steps, recovery, seed) -> None:
@@ -251,9 +255,9 @@ def collect(out, seeds, steps, recovery, seed) -> None:
               help="Folder written by 'carracing collect'.")
 @click.option("--arch", default="l2-fb-skip-gt", show_default=True,
               help="Any architecture of 'drive train'.")
-@click.option("--steps", type=int, help="Optimizer steps.")
+@click.option("--steps", type=COUNT, help="Optimizer steps.")
 @click.option("--seed", type=int, help="Seed.")
-@click.option("--threads", type=int, help="torch CPU threads.")
+@click.option("--threads", type=COUNT, help="torch CPU threads.")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
               help="Override any config field.")
 @click.option("--out", type=click.Path(file_okay=False), help="Run folder.")
@@ -288,9 +292,9 @@ def carracing_train(data, arch, steps, seed, threads, overrides, out, quiet) -> 
               help="Checkpoint to drive with (pixels only).")
 @click.option("--expert", is_flag=True, help="Drive the privileged expert instead.")
 @click.option("--seeds", default="1000-1019", show_default=True, help="Held-out tracks.")
-@click.option("--limit", type=int, default=1000, show_default=True,
+@click.option("--limit", type=COUNT, default=1000, show_default=True,
               help="The registered time limit at which return and completion are reported.")
-@click.option("--max-steps", type=int, default=2000, show_default=True,
+@click.option("--max-steps", type=COUNT, default=2000, show_default=True,
               help="Drive on to this many steps for the second completion figure.")
 @click.option("--video", type=click.Path(dir_okay=False), help="GIF of the first episode.")
 @click.option("--json", "json_out", type=click.Path(dir_okay=False), help="Write scores.")
@@ -343,9 +347,10 @@ def carracing_eval(model_path, expert, seeds, limit, max_steps, video, json_out)
 @click.option("--expert", is_flag=True, help="Drive the world's pure-pursuit teacher instead.")
 @click.option("--seeds", default="900-901", show_default=True,
               help="Unseen roads (synthetic-world seeds not used for recording).")
-@click.option("--steps", type=int, default=300, show_default=True,
+@click.option("--steps", type=COUNT, default=300, show_default=True,
               help="Steps per road (0.1 s each).")
-@click.option("--speed", type=float, default=15.0, show_default=True, help="Set speed (mph).")
+@click.option("--speed", type=click.FloatRange(min=0, min_open=True), default=15.0,
+              show_default=True, help="Set speed (mph).")
 @click.option("--json", "json_out", type=click.Path(dir_okay=False), help="Write scores.")
 def closed_loop(model_path, expert, seeds, steps, speed, json_out) -> None:
     """Lane keeping in the synthetic world: departures per km and mean |lateral offset|."""
@@ -377,8 +382,8 @@ def closed_loop(model_path, expert, seeds, steps, speed, json_out) -> None:
 @click.option("--backbone", "backbones", multiple=True, default=("sim", "pilotnet"),
               show_default=True, type=click.Choice(["sim", "pilotnet", "vgg16"]),
               help="Backbones to time (repeat the option).")
-@click.option("--repeats", type=int, default=200, show_default=True, help="step() calls timed.")
-@click.option("--threads", type=int, default=1, show_default=True, help="torch CPU threads.")
+@click.option("--repeats", type=COUNT, default=200, show_default=True, help="step() calls timed.")
+@click.option("--threads", type=COUNT, default=1, show_default=True, help="torch CPU threads.")
 def bench(backbones, repeats, threads) -> None:
     """Per-frame step() latency of every architecture and backbone, and training frames/s."""
     from roadsight.drive.bench import bench_drive, format_speed
@@ -393,9 +398,9 @@ def bench(backbones, repeats, threads) -> None:
               help="Log whose centre frames to drive through.")
 @click.option("--out", required=True, type=click.Path(dir_okay=False),
               help="Animated GIF to write.")
-@click.option("--last", type=float, default=0.2, show_default=True,
+@click.option("--last", type=LAST_SHARE, default=0.2, show_default=True,
               help="Use the last fraction of rows (the default test block).")
-@click.option("--max-frames", type=int, default=300, show_default=True,
+@click.option("--max-frames", type=COUNT, default=300, show_default=True,
               help="At most this many frames (from the start of that block).")
 def predict(model_path, data, out, last, max_frames) -> None:
     """Comparison video: frames with true and predicted steering and a running plot."""
@@ -406,8 +411,6 @@ def predict(model_path, data, out, last, max_frames) -> None:
     from roadsight.drive.overlay import write_comparison_gif
     from roadsight.formats.udacity import read_camera_image, read_steering_log
 
-    if not 0 < last <= 1:
-        raise RoadsightError(f"--last {last}: must be in (0, 1]")
     log = read_steering_log(data)
     log = log[round(len(log) * (1 - last)):][:max_frames]
     model = load(model_path)

@@ -91,11 +91,12 @@ def evaluate(det_dir: Path, gt_dir: Path, seqmap: Path, trackers: str, classes: 
               help="Folder to write detection files SSSS.txt (18 fields, ids -1).")
 @click.option("--seqmap", type=click.Path(path_type=Path), default=None,
               help="Only these sequences (default: every label file).")
-@click.option("--drop", type=float, default=0.2, show_default=True,
+@click.option("--drop", type=click.FloatRange(0, 1), default=0.2, show_default=True,
               help="Fraction of object-frames missed (half of them in bursts of 3-8 frames).")
-@click.option("--jitter", type=float, default=0.05, show_default=True,
+@click.option("--jitter", type=click.FloatRange(min=0), default=0.05, show_default=True,
               help="Box noise as a fraction of the box size.")
-@click.option("--false-positives", type=float, default=0.1, show_default=True,
+@click.option("--false-positives", type=click.FloatRange(min=0), default=0.1,
+              show_default=True,
               help="Extra false boxes as a fraction of the kept detections.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Random seed.")
 def perturb(gt_dir: Path, out_dir: Path, seqmap: Path | None, drop: float, jitter: float,
@@ -132,9 +133,10 @@ def perturb(gt_dir: Path, out_dir: Path, seqmap: Path | None, drop: float, jitte
               help="annotated.mp4 (a video) or a folder for numbered PNG frames.")
 @click.option("--tracker", type=TRACKER_CHOICE, default="bytetrack", show_default=True,
               help="Which tracker links the detections.")
-@click.option("--trail", type=int, default=15, show_default=True,
+@click.option("--trail", type=click.IntRange(min=0), default=15, show_default=True,
               help="How many past positions each track's trail shows.")
-@click.option("--fps", type=float, default=10.0, show_default=True,
+@click.option("--fps", type=click.FloatRange(min=0, min_open=True), default=10.0,
+              show_default=True,
               help="Frame rate of the written video (KITTI: 10).")
 @click.option("--device", default="cpu", show_default=True, help="cpu, cuda or auto.")
 def predict(model_path: str, source: str, out: str, tracker: str, trail: int, fps: float,
@@ -167,9 +169,10 @@ def predict(model_path: str, source: str, out: str, tracker: str, trail: int, fp
 
 
 @group.command(name="bench")
-@click.option("--objects", type=int, default=30, show_default=True,
+@click.option("--objects", type=click.IntRange(min=1), default=30, show_default=True,
               help="Objects per frame (KITTI busy scenes: 20-40).")
-@click.option("--frames", type=int, default=1000, show_default=True, help="Frames to track.")
+@click.option("--frames", type=click.IntRange(min=1), default=1000, show_default=True,
+              help="Frames to track.")
 def bench(objects: int, frames: int) -> None:
     """Association + filter update time per frame, SORT vs ours, on one core."""
     from roadsight.track.bench import measure_tracker

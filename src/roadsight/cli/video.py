@@ -24,7 +24,8 @@ def group() -> None:
                    "evaluate_tracking.seqmap.{training_minus_val,val}.")
 @click.option("--config", "preset", default="fd", show_default=True,
               help="Preset from configs/video (d, f, fd, convlstm) or a YAML path.")
-@click.option("--steps", type=int, default=None, help="Optimizer steps (preset: 3000).")
+@click.option("--steps", type=click.IntRange(min=1), default=None,
+              help="Optimizer steps (preset: 3000).")
 @click.option("--device", default="auto", show_default=True, help="cpu, cuda or auto.")
 @click.option("--name", default=None, help="Run goes to runs/video/NAME (default: preset).")
 @click.option("--out", "run_dir", default=None, type=click.Path(file_okay=False),

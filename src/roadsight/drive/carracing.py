@@ -241,6 +241,10 @@ def collect(out_dir: str | Path, seeds: list[int], steps: int = 1000,
     """
     from tqdm import tqdm
 
+    if steps < 1:
+        # Checked before the environment or any file exists: zero steps would record an
+        # empty log and divide by zero elapsed time in the autonomy score.
+        raise RoadsightError(f"steps per track must be at least 1, not {steps}")
     expert = expert or PurePursuitExpert()
     out_dir = Path(out_dir)
     rng = np.random.default_rng(seed)

@@ -15,6 +15,7 @@ from __future__ import annotations
 import base64
 import binascii
 import logging
+import math
 import warnings
 from dataclasses import dataclass, field
 from datetime import datetime, timedelta
@@ -83,6 +84,8 @@ class SimulatorDriver:
             return "manual", {}
         try:
             speed, image_bytes = parse_telemetry(data)
+            # decode_jpeg turns every decoder failure (a decompression bomb too) into a
+            # FormatError, so a bad frame is answered: the lock-step simulator waits otherwise.
             frame = decode_jpeg(image_bytes, "telemetry image")
         except (FormatError, ValueError, TypeError, KeyError) as problem:
             self.rejected += 1
@@ -110,10 +113,14 @@ class SimulatorDriver:
 
 
 def parse_telemetry(data: object) -> tuple[float, bytes]:
-    """(speed mph, JPEG bytes) from a telemetry payload; ValueError/TypeError/KeyError if bad."""
+    """(speed mph, JPEG bytes) from a telemetry payload; ValueError/TypeError/KeyError if bad
+    (a speed of NaN or infinity included)."""
     if not isinstance(data, dict):
         raise TypeError(f"payload is {type(data).__name__}, not an object")
     speed = float(data["speed"])
+    if not math.isfinite(speed):
+        # One NaN would enter the PI integral and make every later throttle NaN.
+        raise ValueError(f"speed {data['speed']!r} is not a finite number")
     image = data["image"]
     if not isinstance(image, str):
         raise TypeError("image is not a base64 string")

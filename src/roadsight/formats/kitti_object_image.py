@@ -13,29 +13,16 @@ import numpy as np
 
 from roadsight.core.atomic import atomic_write_bytes
 from roadsight.core.errors import FormatError
+from roadsight.formats.image import decode_rgb
 
 
 def read_image(path: str | Path) -> np.ndarray:
-    """Decode an image fully; grey, palette and RGBA images become RGB (alpha dropped).
+    """Decode an image fully; grey, palette and RGBA images become RGB (alpha dropped), 16-bit
+    grey is scaled to 8 bits (the decoder Udacity camera frames share: ``formats/image.py``).
 
     A missing, truncated, empty or non-image file is a FormatError.
     """
-    from PIL import Image
-
-    try:
-        with Image.open(path) as image:
-            image.load()
-            rgb = image if image.mode == "RGB" else image.convert("RGB")
-            pixels = np.asarray(rgb, dtype=np.uint8)
-    except FileNotFoundError:
-        raise FormatError(path, None, "no such file") from None
-    except Exception as err:
-        # PIL reports broken files with many exception types (OSError, SyntaxError,
-        # ValueError, struct.error, DecompressionBombError, ...): all mean "not a good image".
-        raise FormatError(path, None, f"not a readable image ({err})") from None
-    if pixels.ndim != 3 or pixels.shape[0] == 0 or pixels.shape[1] == 0:
-        raise FormatError(path, None, f"image has no pixels (shape {pixels.shape})")
-    return pixels
+    return decode_rgb(path, path)
 
 
 def image_size(path: str | Path) -> tuple[int, int]:

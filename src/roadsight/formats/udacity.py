@@ -29,6 +29,7 @@ import numpy as np
 
 from roadsight.core.atomic import atomic_open
 from roadsight.core.errors import FormatError
+from roadsight.formats.image import decode_rgb
 
 DRIVING_LOG_COLUMNS = ("center", "left", "right", "steering", "throttle", "brake", "speed")
 CAMERAS = ("center", "left", "right")
@@ -161,7 +162,12 @@ def write_driving_log(path: str | Path, rows: Sequence[DrivingLogRow],
     """Write rows as the simulator does (7 columns, ``.`` decimals, no header by default).
 
     Floats are written with ``repr`` so that reading gives back exactly the same numbers.
+    A log without rows is refused (ValueError): the reader refuses such a file, since training
+    or evaluating on zero frames is never what was meant.
     """
+    if len(rows) == 0:
+        raise ValueError(f"{path}: refusing to write a driving log without rows (the reader "
+                         "refuses empty logs)")
     with atomic_open(path, "w") as handle:
         writer = csv.writer(handle, lineterminator="\n")
         if header:
@@ -179,7 +185,8 @@ def read_driving_log(path: str | Path, skip_missing: bool = False) -> DrivingLog
     file does not exist the image is looked up by file name (splitting on ``/`` and ``\\``) in
     the csv's ``IMG/`` folder, then in the csv's folder. A row with a missing image raises
     :class:`FormatError`, or with ``skip_missing`` is dropped and counted in ``skipped``.
-    Extra trailing columns are ignored with one warning.
+    Extra trailing columns are ignored with one warning. A log left without rows (an empty
+    file, only a header, every row skipped) is a FormatError: nothing may train on zero frames.
     """
     path = Path(path)
     records = _csv_records(path)
@@ -215,6 +222,7 @@ def read_driving_log(path: str | Path, skip_missing: bool = False) -> DrivingLog
         for name, value in zip(DRIVING_LOG_COLUMNS[3:], numbers, strict=True):
             cols[name].append(value)
         cols["line"].append(line)
+    _require_rows(path, len(cols["line"]), skipped, resolver)
     if extra_rows:
         warnings.warn(f"{path}: {extra_rows} rows have more than {len(DRIVING_LOG_COLUMNS)} "
                       "columns; the extra trailing columns are ignored", stacklevel=2)
@@ -289,6 +297,7 @@ def read_interpolated(path: str | Path, camera: str = "center_camera",
         speed.append(velocity)
         stamps.append(stamp_ns / 1e9)
         lines.append(line)
+    _require_rows(path, len(lines), skipped, resolver, f"empty log (no {camera} rows)")
     stamp_array = np.array(stamps, dtype=np.float64)
     nan = np.full(len(center), np.nan)
     return DrivingLog(
@@ -340,14 +349,10 @@ def recording_ids(timestamps: np.ndarray, gap_s: float = RECORDING_GAP_S) -> np.
 
 def read_camera_image(source: str | Path | IO[bytes], where: str | None = None) -> np.ndarray:
     """An image file (or open binary stream) as RGB uint8 ``H x W x 3`` — never BGR, the
-    simulator sends RGB. Unreadable or truncated -> FormatError naming ``where``/the path."""
-    from PIL import Image, UnidentifiedImageError
-
-    try:
-        with Image.open(source) as image:
-            return np.asarray(image.convert("RGB"), dtype=np.uint8)
-    except (OSError, UnidentifiedImageError, ValueError, SyntaxError) as problem:
-        raise FormatError(where or str(source), None, f"cannot read image: {problem}") from None
+    simulator sends RGB. Unreadable, truncated or oversized (a decompression bomb) ->
+    FormatError naming ``where``/the path; the decoder is KITTI's too (``formats/image.py``).
+    """
+    return decode_rgb(source, where or str(source))
 
 
 def decode_jpeg(data: bytes, where: str = "<bytes>") -> np.ndarray:
@@ -386,6 +391,18 @@ def _csv_records(path: Path) -> list[tuple[int, list[str]]]:
     if not records:
         raise FormatError(path, None, "empty log (no rows)")
     return records
+
+
+def _require_rows(path: Path, kept: int, skipped: int, resolver: _ImageResolver,
+                  empty: str = "empty log (no rows, only a header)") -> None:
+    """Refuse a log that kept no rows: an empty log must stop a run, not train on nothing."""
+    if kept:
+        return
+    if skipped:
+        raise FormatError(path, None, f"all {skipped} rows were skipped: none of their images "
+                          f"were found (looked as written and by name in "
+                          f"{resolver.folders_text})")
+    raise FormatError(path, None, empty)
 
 
 def _is_header(fields_: list[str]) -> bool:
