@@ -12,8 +12,9 @@ from pathlib import Path
 
 from roadsight.formats.kitti_object import write_image, write_labels
 from roadsight.synth.camera import Camera
-from roadsight.synth.object_set import object_frame
+from roadsight.synth.object_set import ObjectFrame, object_frame
 from roadsight.synth.shapes import build_all_prototypes
+from roadsight.synth.write_behind import write_behind
 
 
 @dataclass(frozen=True)
@@ -26,7 +27,7 @@ class SynthBenchmark:
     generate_fps: float  # wall clock, all frames
     generate_cpu_fps: float  # this process's CPU time, all frames
     median_cpu_fps: float  # 1 / median CPU time of one frame: robust to load spikes
-    write_fps: float  # generate + PNG + label file, wall clock
+    write_fps: float  # generate + PNG + label file, wall clock (writes on a second thread)
 
     def table(self) -> str:
         load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
@@ -37,7 +38,8 @@ class SynthBenchmark:
             f"  generate (scene + render + labels): {self.generate_fps:6.1f} frames/s wall, "
             f"{self.generate_cpu_fps:6.1f} frames/s CPU, {self.median_cpu_fps:6.1f} frames/s "
             "CPU (median frame)",
-            f"  generate + write PNG and label:     {self.write_fps:6.1f} frames/s wall",
+            f"  generate + write PNG and label:     {self.write_fps:6.1f} frames/s wall "
+            "(PNG and fsync on a writer thread, as `data synth object` runs)",
         ])
 
 
@@ -60,11 +62,15 @@ def benchmark(frames: int = 20, seed: int = 0, camera: Camera | None = None) -> 
         per_frame.append(time.process_time() - cpu)
     gen_wall = time.perf_counter() - wall
     with tempfile.TemporaryDirectory() as tmp:
-        start = time.perf_counter()
-        for i in range(frames):
-            frame = object_frame(seed, i, camera)
+        def write(job: tuple[int, ObjectFrame]) -> None:
+            i, frame = job
             write_image(Path(tmp) / f"{i:06d}.png", frame.image)
             write_labels(Path(tmp) / f"{i:06d}.txt", frame.labels)
+
+        start = time.perf_counter()
+        # As ``data synth object`` writes: the writer thread overlaps the next frame's render.
+        for _ in write_behind(((i, object_frame(seed, i, camera)) for i in range(frames)), write):
+            pass
         write_wall = time.perf_counter() - start
     return SynthBenchmark(frames, camera.width, camera.height, frames / gen_wall,
                           frames / sum(per_frame), 1.0 / statistics.median(per_frame),

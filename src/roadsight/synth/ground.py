@@ -129,7 +129,9 @@ def ground_and_sky(camera: Camera, pose: CameraPose, road: Road, s_cam: float, l
     joint = (along - np.floor(along)) < np.maximum(0.05, foot_s)
     shade -= np.float32(0.1) * (joint & (mat == 2))
     mat = mat.astype(np.intp)
-    colour = np.stack([palette[mat, c] * shade for c in range(3)])
+    colour = out[:, g0:]  # shaded in place: the ground rows of the output
+    for c, tone in enumerate(np.ascontiguousarray(palette.T)):
+        np.multiply(tone.take(mat), shade, out=colour[c])
     paint = np.zeros_like(lat)
     lw = sec.lane_width
     if sec.lanes_left and sec.lanes_right:
@@ -154,5 +156,4 @@ def ground_and_sky(camera: Camera, pose: CameraPose, road: Road, s_cam: float, l
     paint = paint * valid[:, None] * (0.85 + 0.1 * grain)
     for c in range(3):
         colour[c] += paint * (look.marking[c] - colour[c])
-    out[:, g0:] = colour
     return out, depth_row

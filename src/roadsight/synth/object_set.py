@@ -31,6 +31,7 @@ from roadsight.synth.labels import LabelRules, frame_labels, to_object_labels
 from roadsight.synth.layout import street_scene
 from roadsight.synth.road import CameraPose
 from roadsight.synth.scene import Scene
+from roadsight.synth.write_behind import write_behind
 
 VAL_FRACTION = 0.3
 
@@ -81,24 +82,37 @@ def frame_id(index: int) -> str:
     return f"{index:06d}"
 
 
-def _write_one(job: tuple[Path, int, int, Camera]) -> int:
-    out, seed, index, camera = job
-    kitti = KittiObjectRoot(out)
+def _write_frame(kitti: KittiObjectRoot, index: int, frame: ObjectFrame, camera: Camera) -> None:
     fid = frame_id(index)
-    frame = object_frame(seed, index, camera)
     write_image(kitti.image_path(fid), frame.image)
     write_labels(kitti.label_path(fid), frame.labels)
     write_calib(kitti.calib_path(fid), calib_for(camera))
+
+
+def _write_one(job: tuple[Path, int, int, Camera]) -> int:
+    out, seed, index, camera = job
+    _write_frame(KittiObjectRoot(out), index, object_frame(seed, index, camera), camera)
     return index
 
 
-def _map(jobs: list, workers: int, desc: str, fn=_write_one) -> Iterator:
+def _write_in_process(jobs: list[tuple[Path, int, int, Camera]]) -> Iterator[int]:
+    """One process: render frame i + 1 while a writer thread compresses and writes frame i."""
+    def frames():
+        for out, seed, index, camera in jobs:
+            yield out, index, object_frame(seed, index, camera), camera
+
+    for _, index, _, _ in write_behind(
+            frames(), lambda job: _write_frame(KittiObjectRoot(job[0]), *job[1:])):
+        yield index
+
+
+def _map(jobs: list, workers: int, desc: str) -> Iterator:
     if workers <= 1:
-        yield from tqdm(map(fn, jobs), total=len(jobs), desc=desc, unit="frame")
+        yield from tqdm(_write_in_process(jobs), total=len(jobs), desc=desc, unit="frame")
         return
     with multiprocessing.get_context("spawn").Pool(workers) as pool:
-        yield from tqdm(pool.imap_unordered(fn, jobs, chunksize=4), total=len(jobs), desc=desc,
-                        unit="frame")
+        yield from tqdm(pool.imap_unordered(_write_one, jobs, chunksize=4), total=len(jobs),
+                        desc=desc, unit="frame")
 
 
 def write_object_set(out: str | Path, frames: int, seed: int, camera: Camera | None = None,

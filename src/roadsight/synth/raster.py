@@ -122,6 +122,16 @@ def _subset(mesh: Mesh, faces: np.ndarray) -> Mesh:
                 mesh.normal[faces])
 
 
+def _edge_table(faces: np.ndarray, start, count, edges) -> tuple[np.ndarray, ...]:
+    """(P, k) edge coefficients of ``faces``; padding edges are 0*u + 0*v + 1 >= 0 (inside)."""
+    ea, eb, ec = edges
+    slot = np.arange(int(count[faces].max()))
+    real = slot[None, :] < count[faces][:, None]
+    vidx = np.where(real, start[faces][:, None] + slot[None, :], 0)
+    return (np.where(real, ea[vidx], 0.0), np.where(real, eb[vidx], 0.0),
+            np.where(real, ec[vidx], 1.0))
+
+
 def _draw_small(faces: np.ndarray, size: int, box, start, count, edges, plane, obj, face_buf,
                 inv_depth, masks) -> None:
     """Rasterize many small faces at once: (P, size, size) pixel grids, then resolve depth.
@@ -135,15 +145,8 @@ def _draw_small(faces: np.ndarray, size: int, box, start, count, edges, plane, o
         return
     W = face_buf.shape[1]
     x0, x1, y0, y1 = (b[faces] for b in box)
-    ea, eb, ec = edges
-    k = int(count[faces].max())
-    # Padded (P, k) edge table; padding edges are 0*u + 0*v + 1 >= 0, always inside.
-    slot = np.arange(k)
-    real = slot[None, :] < count[faces][:, None]
-    vidx = np.where(real, start[faces][:, None] + slot[None, :], 0)
-    A = np.where(real, ea[vidx], 0.0)
-    B = np.where(real, eb[vidx], 0.0)
-    C = np.where(real, ec[vidx], 1.0)
+    A, B, C = _edge_table(faces, start, count, edges)
+    k = A.shape[1]
     g = np.arange(size)
     u = (x0[:, None] + g[None, :]).astype(np.float64)  # (P, S)
     v = (y0[:, None] + g[None, :]).astype(np.float64)
@@ -161,7 +164,11 @@ def _draw_small(faces: np.ndarray, size: int, box, start, count, edges, plane, o
     pa, pb, pc = plane
     iz = (pa[f] * px + pb[f] * py + pc[f]).astype(np.float32)
     pix = py * W + px
-    order = np.lexsort((iz, pix))
+    # Sort by (pixel, 1/z) as one int64 key: the float's bits, made monotone for negatives,
+    # below the pixel index. Stable, so it orders exactly as a lexsort would, at half the cost.
+    bits = iz.view(np.int32).astype(np.int64)
+    bits ^= (bits >> 31) & 0x7FFFFFFF
+    order = np.argsort((pix.astype(np.int64) << 32) + (bits + 2**31), kind="stable")
     pix_s, iz_s, f_s = pix[order], iz[order], f[order]
     last = np.ones(len(pix_s), bool)
     last[:-1] = pix_s[1:] != pix_s[:-1]
@@ -175,6 +182,36 @@ def _draw_small(faces: np.ndarray, size: int, box, start, count, edges, plane, o
         sel = o == ob
         ox, oy, m = masks[int(ob)]
         m[py[sel] - oy, px[sel] - ox] = True
+
+
+def _spans(faces: np.ndarray, box, start, count, edges, plane, rows: np.ndarray):
+    """Per-row inside spans of the large faces ``faces``, all at once.
+
+    A convex face covers one span [lo, hi] of each of its rows: the columns where every edge
+    function is >= 0. Solving that for every (face, row) pair in one broadcast leaves the
+    per-face loop of the rasterizer only the depth test. Returns float32 lo, hi and the
+    row part of 1/z (pb v + pc) per row of the stacked faces, and each face's first row.
+    """
+    y0, y1 = (b[faces] for b in box)
+    heights = y1 - y0 + 1
+    first_row = (np.cumsum(heights) - heights).astype(np.int64)
+    if len(faces) == 0:
+        empty = np.zeros(0, np.float32)
+        return empty, empty, empty, first_row
+    pb, pc = plane
+    A, B, C = _edge_table(faces, start, count, edges)
+    owner = np.repeat(np.arange(len(faces)), heights)
+    vs = rows[np.arange(int(heights.sum())) - first_row[owner] + y0[owner]]
+    A = A[owner]
+    rest = B[owner] * vs[:, None] + C[owner]  # (R, k): edge value at u = 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        bound = -rest / A
+    lo = np.where(A > 0, bound, -np.inf).max(axis=1)
+    hi = np.where(A < 0, bound, np.inf).min(axis=1)
+    dead = ((np.abs(A) < 1e-12) & (rest < 0)).any(axis=1)
+    hi[dead] = -np.inf
+    row_iz = (pb[faces][owner] * vs + pc[faces][owner]).astype(np.float32)
+    return lo.astype(np.float32), hi.astype(np.float32), row_iz, first_row
 
 
 def rasterize(camera: Camera, layers: list[Layer], shade) -> Raster:
@@ -247,29 +284,23 @@ def rasterize(camera: Camera, layers: list[Layer], shade) -> Raster:
                     (ea, eb, ec), (pa, pb, pc), obj, face_buf, inv_depth, masks)
         lower = size
     cols = np.arange(W, dtype=np.float32)
-    rows = np.arange(H, dtype=np.float32)
-    for f in np.flatnonzero(live & ~small):
-        fx0, fx1, fy0, fy1 = x0[f], x1[f] + 1, y0[f], y1[f] + 1
-        us, vs = cols[fx0:fx1], rows[fy0:fy1]
-        s, c = start[f], mesh.count[f]
-        # Convex face: each row's inside is one span [lo, hi] where every edge is >= 0.
-        A, B, C = ea[s:s + c, None], eb[s:s + c, None], ec[s:s + c, None]
-        rest = B * vs[None, :] + C  # (c, h): edge value at u = 0
-        flat = np.abs(A) < 1e-12
-        with np.errstate(divide="ignore", invalid="ignore"):
-            bound = -rest / A
-        lo = np.where(A > 0, bound, -np.inf).max(axis=0)
-        hi = np.where(A < 0, bound, np.inf).min(axis=0)
-        dead = (flat & (rest < 0)).any(axis=0)
-        hi[dead] = -np.inf
-        inside = (us[None, :] >= lo[:, None].astype(np.float32)) & (
-            us[None, :] <= hi[:, None].astype(np.float32))
-        iz = np.float32(pa[f]) * us[None, :] + (pb[f] * vs + pc[f]).astype(np.float32)[:, None]
+    big = np.flatnonzero(live & ~small)
+    lo, hi, row_iz, first_row = _spans(big, (y0, y1), start, mesh.count, (ea, eb, ec),
+                                       (pb, pc), np.arange(H, dtype=np.float32))
+    # Python scalars: indexing numpy arrays one element at a time is slow in this loop.
+    loop = zip(big.tolist(), x0[big].tolist(), (x1[big] + 1).tolist(), y0[big].tolist(),
+               (y1[big] + 1).tolist(), first_row.tolist(), pa[big].astype(np.float32),
+               obj[big].tolist(), strict=True)
+    lo, hi, row_iz = lo[:, None], hi[:, None], row_iz[:, None]
+    for f, fx0, fx1, fy0, fy1, r0, pa_f, o in loop:
+        us = cols[None, fx0:fx1]
+        r = slice(r0, r0 + fy1 - fy0)
+        inside = (us >= lo[r]) & (us <= hi[r])
+        iz = pa_f * us + row_iz[r]
         zb = inv_depth[fy0:fy1, fx0:fx1]
         win = inside & (iz > zb)
         np.copyto(zb, iz, where=win)
         np.copyto(face_buf[fy0:fy1, fx0:fx1], f, where=win)
-        o = int(obj[f])
         if o >= 0:
             ox, oy, m = masks[o]
             m[fy0 - oy:fy1 - oy, fx0 - ox:fx1 - ox] |= inside
@@ -282,7 +313,7 @@ def rasterize(camera: Camera, layers: list[Layer], shade) -> Raster:
             cov.alone_box = (ox + int(xs[0]), oy + int(ys[0]), ox + int(xs[-1]),
                              oy + int(ys[-1]))
     face_obj = obj.astype(np.int32)
-    face_pixels = np.bincount(face_buf.ravel() + 1, minlength=mesh.n_faces + 1)[1:]
+    face_pixels = np.bincount(face_buf[face_buf >= 0], minlength=mesh.n_faces)
     owned = face_obj >= 0
     counts = np.bincount(face_obj[owned], weights=face_pixels[owned],
                          minlength=max(coverage, default=-1) + 1)

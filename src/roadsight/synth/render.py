@@ -115,7 +115,8 @@ def _textures(camera: Camera, raster: Raster, colour: np.ndarray) -> None:
         boxes = raster.face_box[leaf_faces]
         r0, r1 = int(boxes[:, 1].min()), int(boxes[:, 3].max()) + 1
         face = raster.face[r0:r1]
-        leafy = (raster.face_kind[np.maximum(face, 0)] == FOLIAGE) & (face >= 0)
+        # Leafy per face, shifted by one so that the background (-1) reads as not leafy.
+        leafy = np.concatenate([[False], raster.face_kind == FOLIAGE]).take(face + 1)
         factor = np.where(leafy, _leaf_pattern(camera.height, camera.width)[r0:r1],
                           np.float32(1))
         colour[:, r0:r1] *= factor[None]
@@ -146,9 +147,10 @@ def _textures(camera: Camera, raster: Raster, colour: np.ndarray) -> None:
         if not window.any():
             continue
         block = colour[(slice(None), *region)]
-        bright = block.mean(axis=0) * 2.2 * (0.6 + 0.4 * ft)
+        lit = [plane[window] for plane in block]  # only the window pixels change
+        bright = (lit[0] + lit[1] + lit[2]) / 3 * 2.2 * (0.6 + 0.4 * ft[window])  # grey level
         for c, tint in enumerate((0.25, 0.3, 0.36)):
-            np.copyto(block[c], (tint * bright).astype(np.float32), where=window)
+            block[c][window] = (tint * bright).astype(np.float32)
 
 
 def _tone_curve(look: Look) -> np.ndarray:
@@ -170,16 +172,18 @@ def _sensor(image: np.ndarray, look: Look, rng: np.random.Generator) -> np.ndarr
     off = int(rng.integers(H))
     noise = _sensor_noise(H, W)[off:off + H] * np.float32(look.noise_sigma / 255 * 4095 * 0.35)
     lut = _tone_curve(look)
-    out = np.empty((H, W, 3), np.uint8)
     idx = np.empty((H, W), np.float32)
+    planes = []
     for c in range(3):
         np.multiply(image[c], np.float32(look.exposure * look.white_balance[c] * 4095), out=idx)
         idx += noise
         np.clip(idx, 0, 4095, out=idx)
-        out[..., c] = lut[idx.astype(np.int32)]
+        planes.append(Image.fromarray(lut.take(idx.astype(np.int32))))
+    # PIL interleaves the planes into RGB in C, cheaper than strided numpy writes.
+    out = Image.merge("RGB", planes)
     if look.blur > 0:
-        out = np.asarray(Image.fromarray(out).filter(ImageFilter.BoxBlur(look.blur)))
-    return out
+        out = out.filter(ImageFilter.BoxBlur(look.blur))
+    return np.asarray(out)
 
 
 def render_frame(camera: Camera, pose: CameraPose, road: Road, s_cam: float, look: Look,
@@ -198,17 +202,24 @@ def render_frame(camera: Camera, pose: CameraPose, road: Road, s_cam: float, loo
     shadow = _shadow_mask(camera, sun_cam, casters)
     in_shadow = look.ambient + look.sun * max(0.0, -float(sun_cam[1])) * (
         1 - look.shadow_strength)
-    g = ground_rows
+    # Ground depth falls with the row, so the ground is one band of rows: slices, not masks.
+    ground = np.flatnonzero(ground_rows)
+    g = slice(int(ground[0]), int(ground[-1]) + 1) if len(ground) else slice(0, 0)
     fog_row = _fog(look, depth_row[g])[:, None]
-    for c in range(3):
-        lit_c = np.where(shadow[g], np.float32(in_shadow[c]), np.float32(lit[c]))
-        background[c, g] = look.haze[c] + fog_row * (background[c, g] * lit_c - look.haze[c])
+    haze = np.asarray(look.haze, np.float32)[:, None, None]
+    band = background[:, g]  # lit in place: haze + fog * (colour * light - haze)
+    band *= np.where(shadow[g][None], np.asarray(in_shadow, np.float32)[:, None, None],
+                     np.asarray(lit, np.float32)[:, None, None])
+    band -= haze
+    band *= fog_row[None]
+    band += haze
     raster = rasterize(camera, layers, _shader(look, sun_cam))
-    drawn = raster.face >= 0
     colour = background
     if len(raster.face_colour):
-        face = np.maximum(raster.face, 0)
-        for c in range(3):
-            np.copyto(colour[c], raster.face_colour[face, c], where=drawn)
+        # Gather face colours only where a face was drawn, one contiguous plane at a time.
+        drawn = raster.face >= 0
+        shown = raster.face[drawn]
+        for c, face_colour in enumerate(np.ascontiguousarray(raster.face_colour.T)):
+            colour[c][drawn] = face_colour.take(shown)
     _textures(camera, raster, colour)
     return Frame(_sensor(colour, look, rng), raster)
