@@ -25,6 +25,12 @@ def require(condition: bool, why: str) -> None:
     pytest.skip(why)
 
 
+@pytest.fixture(scope="session", name="require")
+def require_fixture():
+    """``require(condition, why)`` for test modules, which cannot import this file."""
+    return require
+
+
 @pytest.fixture(scope="session")
 def shared_data() -> Path:
     """The folder of real KITTI / Udacity samples (``../shared/data``)."""

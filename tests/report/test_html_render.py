@@ -33,23 +33,11 @@ SWATCHES = {"red.png": (230, 20, 20), "blue.jpg": (20, 40, 230), "green.gif": (2
 SWATCH_SIZE = (200, 100)
 
 
-def _require(condition: bool, why: str) -> None:
-    """Skip when an outside dependency is missing; under CI (``CI=true``) fail instead.
-
-    The same rule as ``require`` in tests/conftest.py, which test modules cannot import.
-    """
-    if condition:
-        return
-    if os.environ.get("CI", "").lower() == "true":
-        pytest.fail(f"required under CI: {why}")
-    pytest.skip(why)
-
-
 @pytest.fixture(scope="module")
-def chromium() -> str:
+def chromium(require) -> str:
     """Path of a Chromium-family browser (Debian package ``chromium``, see .ci/apt-packages.txt)."""
     found = next((path for name in BROWSERS if (path := shutil.which(name))), None)
-    _require(found is not None, "no headless Chromium found (apt-get install chromium)")
+    require(found is not None, "no headless Chromium found (apt-get install chromium)")
     return found
 
 

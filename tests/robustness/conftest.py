@@ -35,19 +35,6 @@ CLI_DEADLINE_S = 60
 FIGURES: list[str] = []
 
 
-def _require(condition: bool, why: str) -> None:
-    if condition:
-        return
-    if os.environ.get("CI", "").lower() == "true":
-        pytest.fail(f"required under CI: {why}")
-    pytest.skip(why)
-
-
-@pytest.fixture(scope="session")
-def require() -> Callable[[bool, str], None]:
-    """``require(condition, why)``: skip when an outside dependency is missing, but fail under
-    CI (``CI=true``) — the rule of tests/conftest.py, whose helper tests cannot import."""
-    return _require
 
 
 @pytest.fixture(scope="session")
