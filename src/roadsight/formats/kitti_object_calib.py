@@ -17,6 +17,7 @@ import numpy as np
 
 from roadsight.core.atomic import atomic_write_text
 from roadsight.core.errors import FormatError
+from roadsight.formats.text import read_format_text
 
 _SHAPES = {"P0": (3, 4), "P1": (3, 4), "P2": (3, 4), "P3": (3, 4), "R0_rect": (3, 3),
            "Tr_velo_to_cam": (3, 4), "Tr_imu_to_velo": (3, 4)}
@@ -53,14 +54,7 @@ class Calib:
 
 def read_calib(path: str | Path) -> Calib:
     """Read a calibration file; a missing, repeated or malformed key is a FormatError."""
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise FormatError(path, None, "no such file") from None
-    except UnicodeDecodeError:
-        raise FormatError(path, None, "not UTF-8 text") from None
-    except OSError as err:
-        raise FormatError(path, None, f"cannot read: {err.strerror or err}") from None
+    text = read_format_text(path)
     matrices: dict[str, np.ndarray] = {}
     for number, line in enumerate(text.split("\n"), start=1):
         if not line.strip(" \t\r"):

@@ -14,6 +14,7 @@ import numpy as np
 
 from roadsight.core.atomic import atomic_write_text
 from roadsight.core.errors import FormatError, RoadsightError
+from roadsight.formats.text import read_format_text
 
 
 class KittiObjectRoot:
@@ -62,14 +63,7 @@ class KittiObjectRoot:
 def read_split(path: str | Path) -> list[str]:
     """Frame ids in file order; blank lines skipped, a repeated id or a line with spaces is
     a FormatError."""
-    try:
-        text = Path(path).read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise FormatError(path, None, "no such file") from None
-    except UnicodeDecodeError:
-        raise FormatError(path, None, "not UTF-8 text") from None
-    except OSError as err:
-        raise FormatError(path, None, f"cannot read: {err.strerror or err}") from None
+    text = read_format_text(path)
     ids: list[str] = []
     first_line: dict[str, int] = {}
     for number, line in enumerate(text.split("\n"), start=1):
