@@ -1,24 +1,31 @@
-# SqueezeNet V1 from scratch on the synthetic world at full KITTI resolution (1248x384), the
-# budget of ~2 hours on 2 CPU cores. BatchNorm in the trunk (no ImageNet weights offline),
-# k-means anchors on the training labels. positive_iou 0.5 and a warm-up for the same reasons
-# as synth-cpu-15m.yaml.
+# SqueezeNet V1 (SqueezeDet trunk, fire11 tap) from scratch on the synthetic world at full KITTI
+# resolution (1248x384), sized for ~2 hours on 2 CPU cores. Data: `roadsight data synth object
+# --frames 1000` (1242x375, 700 train / 300 val frames with the default 70/30 split).
+# The recipe is synth-cpu-10m.yaml's (AdamW, cosine, positive_iou 0.5, k-means anchors,
+# BatchNorm trunk; see that file for why each departs from the document's) at twice the
+# resolution: 700 steps of batch 8 (5600 images, 8 passes over the training frames). A step
+# takes ~5.4 s on 2 idle cores, so the run takes about an hour; the 2-hour budget leaves room
+# for a loaded machine and the final evaluation.
 model:
   backbone: {name: squeezenet_v1, taps: [fire11], weights: null, batch_norm: true}
+  input_size: [1248, 384]
   anchors: null
   anchors_k: 9
   matcher: {positive_iou: 0.5, negative_iou: 0.4}
   coder_weights: [10.0, 10.0, 5.0, 5.0]
+  postprocess: {pre_nms_top_k: 256, max_detections: 100}
 data:
   augment: {scale: [0.9, 1.1], translate: 0.05}
 optim:
-  lr: 0.02
+  name: adamw
+  schedule: cosine
+  lr: 0.002
+  weight_decay: 0.01
   batch_size: 8
-  warmup_steps: 100
-  lr_step: 1000
-  lr_gamma: 0.5
+  warmup_steps: 50
 loop:
-  grad_clip: 5.0
-  steps: 3000
-  log_every: 20
-  checkpoint_every: 250
-  eval_every: 1000
+  grad_clip: 10.0
+  steps: 700
+  log_every: 10
+  checkpoint_every: 100
+  eval_every: 0

@@ -124,12 +124,15 @@ def test_results_need_the_score_and_accept_identity_less_detections(tmp_path: Pa
         read_tracking_labels(path)
 
 
-def test_missing_or_binary_file_is_a_format_error(tmp_path: Path) -> None:
-    with pytest.raises(FormatError, match="file not found"):
+def test_missing_binary_or_unreadable_file_is_a_format_error(tmp_path: Path) -> None:
+    with pytest.raises(FormatError, match="no such file"):
         read_tracking_labels(tmp_path / "nope.txt")
     (tmp_path / "bin.txt").write_bytes(b"\xff\xfe\x00\x81")
-    with pytest.raises(FormatError, match="not a text file"):
+    with pytest.raises(FormatError, match="not UTF-8 text"):
         read_tracking_labels(tmp_path / "bin.txt")
+    # A folder passed where a label file belongs: an OSError other than "not found".
+    with pytest.raises(FormatError, match="cannot read"):
+        read_tracking_labels(tmp_path)
 
 
 def test_empty_file_is_an_empty_sequence(tmp_path: Path) -> None:

@@ -26,6 +26,7 @@ import numpy as np
 from roadsight.core.atomic import atomic_write_text
 from roadsight.core.errors import FormatError
 from roadsight.formats.kitti_object import ObjectLabels
+from roadsight.formats.text import read_format_text
 
 TRACKING_TYPES = (
     "Car", "Van", "Truck", "Pedestrian", "Person", "Cyclist", "Tram", "Misc", "DontCare",
@@ -211,25 +212,16 @@ def _parse(text: str, path: Path, n_fields: int, n_frames: int | None) -> Tracki
 _FLOAT_NAMES = ("alpha", "x1", "y1", "x2", "y2", "h", "w", "l", "x", "y", "z", "rotation_y")
 
 
-def _read_text(path: Path) -> str:
-    try:
-        return path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise FormatError(path, None, "file not found") from None
-    except UnicodeDecodeError as problem:
-        raise FormatError(path, None, f"not a text file ({problem.reason})") from None
-
-
 def read_tracking_labels(path: str | Path, n_frames: int | None = None) -> TrackingLabels:
     """Read a 17-field ``label_02`` file; ``n_frames`` (if known) bounds the frame numbers."""
     path = Path(path)
-    return _parse(_read_text(path), path, LABEL_FIELDS, n_frames)
+    return _parse(read_format_text(path), path, LABEL_FIELDS, n_frames)
 
 
 def read_tracking_results(path: str | Path, n_frames: int | None = None) -> TrackingLabels:
     """Read an 18-field results (or detections, ids -1) file; ``score`` is the last field."""
     path = Path(path)
-    return _parse(_read_text(path), path, RESULT_FIELDS, n_frames)
+    return _parse(read_format_text(path), path, RESULT_FIELDS, n_frames)
 
 
 # ---------------------------------------------------------------------------- writing
@@ -284,7 +276,7 @@ def read_seqmap(path: str | Path) -> list[SeqmapEntry]:
     path = Path(path)
     entries: list[SeqmapEntry] = []
     names: set[str] = set()
-    for number, raw in enumerate(_read_text(path).splitlines(), start=1):
+    for number, raw in enumerate(read_format_text(path).splitlines(), start=1):
         tokens = raw.split()
         if not tokens:
             continue
