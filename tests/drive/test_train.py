@@ -140,6 +140,18 @@ def test_cli_train_then_eval_writes_json(tiny_log: Path, tmp_path: Path, capsys)
     assert stop.value.code == 0
     video = Image.open(tmp_path / "video.gif")
     assert video.n_frames == 5 and video.size == (80, 40 + 60)
+    with pytest.raises(SystemExit) as stop:
+        main(["drive", "predict", "--model", str(run / "checkpoints/last.pt"), "--data",
+              str(tiny_log), "--out", str(tmp_path / "video.mp4"), "--max-frames", "4"])
+    assert stop.value.code == 0
+    import cv2
+
+    capture = cv2.VideoCapture(str(tmp_path / "video.mp4"))
+    decoded = []
+    while (frame := capture.read())[0]:
+        decoded.append(frame[1])
+    capture.release()
+    assert len(decoded) == 4 and decoded[0].shape == (40 + 60, 80, 3)
 
 
 def test_cli_rejects_feedback_for_base(tiny_log: Path, tmp_path: Path, capsys) -> None:

@@ -7,13 +7,8 @@ from pathlib import Path
 import numpy as np
 from PIL import Image
 
-from roadsight.track.annotate import (
-    TrackDrawer,
-    read_frames,
-    track_colour,
-    track_stream,
-    write_annotated,
-)
+from roadsight.report.video import write_frames
+from roadsight.track.annotate import TrackDrawer, read_frames, track_colour, track_stream
 from roadsight.track.runner import build_tracker
 
 
@@ -52,9 +47,9 @@ def test_one_object_keeps_one_id_and_leaves_a_trail(tmp_path: Path) -> None:
 
 def test_writes_png_frames_and_mp4(tmp_path: Path) -> None:
     frames = list(read_frames(_frames(tmp_path / "in")))
-    assert write_annotated(frames, tmp_path / "png") == 6
+    assert write_frames(frames, tmp_path / "png") == 6
     assert sorted(p.name for p in (tmp_path / "png").iterdir())[0] == "000000.png"
-    assert write_annotated(frames, tmp_path / "out.mp4") == 6
+    assert write_frames(frames, tmp_path / "out.mp4") == 6
     again = list(read_frames(tmp_path / "out.mp4"))
     assert len(again) == 6 and again[0].shape == (60, 120, 3)
 

@@ -98,7 +98,7 @@ def test_low_score_detection_keeps_a_track_alive_but_never_starts_one() -> None:
     assert all(i == [0] for i in ids)
     fresh = ByteTracker()
     assert all(len(fresh.update(*_frame(_box(300), scores=[0.3]))) == 0 for _ in range(5))
-    assert fresh.tracks == []
+    assert len(fresh.tracks) == 0
 
 
 def test_lost_track_is_recovered_with_its_identity_after_a_gap() -> None:
@@ -117,9 +117,9 @@ def test_lost_track_is_forgotten_after_its_buffer() -> None:
         tracker.update(*_frame(_box(100)))
     for _ in range(4):
         tracker.update(*_frame())
-    assert tracker.tracks == []
+    assert len(tracker.tracks) == 0
     tracker.update(*_frame(_box(100)))
-    assert [t.track_id for t in tracker.tracks] == [1]
+    assert tracker.tracks.track_id.tolist() == [1]
 
 
 def test_observation_recovery_catches_a_track_whose_prediction_drifted() -> None:

@@ -397,7 +397,7 @@ def bench(backbones, repeats, threads) -> None:
 @click.option("--data", required=True, type=click.Path(exists=True),
               help="Log whose centre frames to drive through.")
 @click.option("--out", required=True, type=click.Path(dir_okay=False),
-              help="Animated GIF to write.")
+              help="Video to write: NAME.mp4 (mp4v) or, for any other name, an animated GIF.")
 @click.option("--last", type=LAST_SHARE, default=0.2, show_default=True,
               help="Use the last fraction of rows (the default test block).")
 @click.option("--max-frames", type=COUNT, default=300, show_default=True,
@@ -408,7 +408,7 @@ def predict(model_path, data, out, last, max_frames) -> None:
     from roadsight.core.checkpoint import load_checkpoint
     from roadsight.datasets.steering import FrameStore
     from roadsight.drive.evaluate import evaluate_open_loop
-    from roadsight.drive.overlay import write_comparison_gif
+    from roadsight.drive.overlay import write_comparison
     from roadsight.formats.udacity import read_camera_image, read_steering_log
 
     log = read_steering_log(data)
@@ -417,5 +417,5 @@ def predict(model_path, data, out, last, max_frames) -> None:
     size = tuple(load_checkpoint(model_path, "drive")["config"]["sequences"]["frame_size"])
     result = evaluate_open_loop(model, log, FrameStore(size, cache=False))
     frames = [read_camera_image(p) for p in log.center]
-    write_comparison_gif(out, frames, result.truth[:, 0], result.predicted[:, 0])
+    write_comparison(out, frames, result.truth[:, 0], result.predicted[:, 0])
     click.echo(f"wrote {out} ({len(frames)} frames; steering MAE {result.steering.mae:.4f})")

@@ -147,7 +147,8 @@ def predict(model_path: str, source: str, out: str, tracker: str, trail: int, fp
     from roadsight.core.checkpoint import load_model
     from roadsight.core.device import resolve_device
     from roadsight.detect.predictor import to_input
-    from roadsight.track.annotate import TrackDrawer, read_frames, track_stream, write_annotated
+    from roadsight.report.video import write_frames
+    from roadsight.track.annotate import TrackDrawer, read_frames, track_stream
     from roadsight.track.runner import build_tracker
 
     chosen = resolve_device(device)
@@ -164,7 +165,7 @@ def predict(model_path: str, source: str, out: str, tracker: str, trail: int, fp
 
     draw = TrackDrawer(trail)
     stream = track_stream(detect, read_frames(source), build_tracker(tracker), detector.classes)
-    count = write_annotated((draw(rgb, tracks) for rgb, tracks in stream), out, fps)
+    count = write_frames((draw(rgb, tracks) for rgb, tracks in stream), out, fps)
     click.echo(f"{count} frames tracked with {tracker}; wrote {out}")
 
 
@@ -174,10 +175,14 @@ def predict(model_path: str, source: str, out: str, tracker: str, trail: int, fp
 @click.option("--frames", type=click.IntRange(min=1), default=1000, show_default=True,
               help="Frames to track.")
 def bench(objects: int, frames: int) -> None:
-    """Association + filter update time per frame, SORT vs ours, on one core."""
+    """Association + filter update time per frame, SORT vs ours, on one core.
+
+    Prints wall-clock and CPU-time rates: on a loaded machine the CPU-time one is the fair one.
+    """
     from roadsight.track.bench import measure_tracker
 
     for name in ("sort", "bytetrack"):
         speed = measure_tracker(name, objects, frames)
         click.echo(f"{name:<10} {objects} objects: {speed.ms_per_frame:.3f} ms/frame, "
-                   f"{speed.frames_per_second:.0f} frames/s")
+                   f"{speed.frames_per_second:.0f} frames/s wall, "
+                   f"{speed.cpu_frames_per_second:.0f} frames/s CPU time")

@@ -1,5 +1,8 @@
 """The comparison video of chapter 5: each frame with the true (green) and predicted (red)
-steering drawn as arrows from the bonnet, above a running plot of both signals."""
+steering drawn as arrows from the bonnet, above a running plot of both signals.
+
+Written as an ``.mp4`` (the shared writer, ``roadsight.report.video``) or as an animated GIF
+(any other name: no codec needed, plays in any browser)."""
 
 from __future__ import annotations
 
@@ -10,6 +13,7 @@ from pathlib import Path
 import numpy as np
 
 from roadsight.core.atomic import atomic_write_bytes
+from roadsight.report.video import VIDEO_SUFFIX, write_mp4
 
 STRIP = 60  # pixels of running plot under the frame
 HISTORY = 100  # frames shown in the running plot
@@ -41,6 +45,16 @@ def draw_frame(frame: np.ndarray, truth: np.ndarray, predicted: np.ndarray, inde
     draw.text((4, h + 2), f"true {truth[index]:+.2f}  pred {predicted[index]:+.2f}",
               fill=(230, 230, 230))
     return canvas
+
+
+def write_comparison(path: str | Path, frames: list[np.ndarray], truth: np.ndarray,
+                     predicted: np.ndarray, fps: int = 10) -> None:
+    """The overlays as an ``.mp4`` video if ``path`` ends so, else as an animated GIF."""
+    if Path(path).suffix.lower() == VIDEO_SUFFIX:
+        write_mp4((np.asarray(draw_frame(f, truth, predicted, i)) for i, f in enumerate(frames)),
+                  path, fps)
+        return
+    write_comparison_gif(path, frames, truth, predicted, fps)
 
 
 def write_comparison_gif(path: str | Path, frames: list[np.ndarray], truth: np.ndarray,

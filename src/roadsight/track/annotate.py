@@ -3,14 +3,13 @@
 The detector is passed in as a function (RGB frame -> ``{boxes, scores, labels}`` numpy
 dict), so this module needs no model code: any detector, still or temporal, can be tracked.
 Each track is drawn in its own colour with its id and a short trail of its recent box
-centres. Output: an ``.mp4`` (OpenCV's writer, mp4v codec) or, for any other path, a folder of
-numbered PNG frames.
+centres. The drawn frames are written by ``roadsight.report.video.write_frames`` (an ``.mp4``
+or a folder of numbered PNGs).
 """
 
 from __future__ import annotations
 
 import colorsys
-import io
 from collections import defaultdict, deque
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from pathlib import Path
@@ -18,7 +17,6 @@ from pathlib import Path
 import numpy as np
 from PIL import Image, ImageDraw
 
-from roadsight.core.atomic import atomic_write_bytes
 from roadsight.core.errors import RoadsightError
 from roadsight.track.state import FrameTracks, OnlineTracker
 
@@ -93,36 +91,3 @@ class TrackDrawer:
             pen.rectangle([x1, y1, x2, y2], outline=colour, width=2)
             pen.text((x1 + 2, max(0.0, y1 - 11)), f"{cls} {int(track_id)}", fill=colour)
         return np.asarray(image)
-
-
-def write_annotated(frames: Iterable[np.ndarray], out: str | Path, fps: float = 10.0) -> int:
-    """Write frames to ``out`` (.mp4 -> video, else a folder of PNGs); returns the count."""
-    out = Path(out)
-    count = 0
-    if out.suffix.lower() == ".mp4":
-        import cv2
-
-        out.parent.mkdir(parents=True, exist_ok=True)
-        # OpenCV writes in place; a temp name + rename keeps a half-written file invisible.
-        temp = out.with_name(f".{out.stem}.partial.mp4")
-        writer = None
-        try:
-            for rgb in frames:
-                if writer is None:
-                    h, w = rgb.shape[:2]
-                    writer = cv2.VideoWriter(str(temp), cv2.VideoWriter_fourcc(*"mp4v"), fps,
-                                             (w, h))
-                writer.write(np.ascontiguousarray(rgb[:, :, ::-1]))
-                count += 1
-        finally:
-            if writer is not None:
-                writer.release()
-        if count:
-            temp.replace(out)
-        return count
-    for rgb in frames:
-        buffer = io.BytesIO()
-        Image.fromarray(rgb).save(buffer, format="PNG")
-        atomic_write_bytes(out / f"{count:06d}.png", buffer.getvalue())
-        count += 1
-    return count

@@ -2,32 +2,46 @@
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from scipy.optimize import linear_sum_assignment
 
 
 def iou_matrix(a: np.ndarray, b: np.ndarray) -> np.ndarray:
-    """Pairwise IoU of (A, 4) and (B, 4) x1 y1 x2 y2 boxes -> (A, B)."""
+    """Pairwise IoU of (A, 4) and (B, 4) x1 y1 x2 y2 boxes -> (A, B).
+
+    Written coordinate by coordinate on (A, B) arrays: no (A, B, 2) temporaries or reductions,
+    because at tracking sizes (tens of boxes) numpy's per-call cost is the whole cost.
+    """
     if len(a) == 0 or len(b) == 0:
         return np.zeros((len(a), len(b)))
-    lt = np.maximum(a[:, None, :2], b[None, :, :2])
-    rb = np.minimum(a[:, None, 2:], b[None, :, 2:])
-    inter = np.prod(np.clip(rb - lt, 0.0, None), axis=2)
-    area_a = np.prod(np.clip(a[:, 2:] - a[:, :2], 0.0, None), axis=1)
-    area_b = np.prod(np.clip(b[:, 2:] - b[:, :2], 0.0, None), axis=1)
-    union = area_a[:, None] + area_b[None, :] - inter
-    return np.where(union > 0, inter / np.maximum(union, 1e-12), 0.0)
+    a = a.T[:, :, None]   # (4, A, 1)
+    b = b.T               # (4, B)
+    inter = (np.maximum(np.minimum(a[2], b[2]) - np.maximum(a[0], b[0]), 0.0)
+             * np.maximum(np.minimum(a[3], b[3]) - np.maximum(a[1], b[1]), 0.0))
+    area_a = np.maximum(a[2] - a[0], 0.0) * np.maximum(a[3] - a[1], 0.0)
+    area_b = np.maximum(b[2] - b[0], 0.0) * np.maximum(b[3] - b[1], 0.0)
+    # A union of zero (two empty boxes) has an intersection of zero: IoU 0.
+    return inter / np.maximum(area_a + area_b - inter, 1e-12)
 
 
-@dataclass(frozen=True)
-class Assignment:
-    """Index pairs (row into tracks, column into detections) and what stayed unmatched."""
+class Assignment(NamedTuple):
+    """Matched pairs (``track_rows[k]`` with ``detection_cols[k]``) and what stayed unmatched.
 
-    matches: np.ndarray        # (K, 2) int
+    A named tuple, not a dataclass: one is built per association stage, several per frame,
+    and a tuple is the cheapest object Python builds.
+    """
+
+    track_rows: np.ndarray
+    detection_cols: np.ndarray
     unmatched_tracks: np.ndarray
     unmatched_detections: np.ndarray
+
+    @property
+    def matches(self) -> np.ndarray:
+        """(K, 2) pairs (row into tracks, column into detections)."""
+        return np.stack([self.track_rows, self.detection_cols], axis=1)
 
 
 def assign(similarity: np.ndarray, min_similarity: float) -> Assignment:
@@ -35,23 +49,21 @@ def assign(similarity: np.ndarray, min_similarity: float) -> Assignment:
 
     Pairs under ``min_similarity`` are set to zero *before* solving, so the solver never trades
     a good pair for a gated one (SORT solves first and filters after; gating first is the
-    cleaner rule and gives the same answer whenever no gated pair is worth taking).
+    cleaner rule and gives the same answer whenever no gated pair is worth taking). When no
+    pair passes the gate there is nothing to solve.
     """
     n_tracks, n_dets = similarity.shape
-    if n_tracks == 0 or n_dets == 0:
-        return Assignment(np.zeros((0, 2), np.int64), np.arange(n_tracks), np.arange(n_dets))
     gated = np.where(similarity >= min_similarity, similarity, 0.0)
+    if n_tracks == 0 or n_dets == 0 or not gated.any():
+        none = np.zeros(0, np.int64)
+        return Assignment(none, none, np.arange(n_tracks), np.arange(n_dets))
     rows, cols = linear_sum_assignment(gated, maximize=True)
     keep = gated[rows, cols] > 0
     rows, cols = rows[keep], cols[keep]
     free_tracks, free_dets = np.ones(n_tracks, bool), np.ones(n_dets, bool)
     free_tracks[rows] = False
     free_dets[cols] = False
-    return Assignment(
-        matches=np.stack([rows, cols], axis=1).astype(np.int64),
-        unmatched_tracks=np.flatnonzero(free_tracks),
-        unmatched_detections=np.flatnonzero(free_dets),
-    )
+    return Assignment(rows, cols, np.flatnonzero(free_tracks), np.flatnonzero(free_dets))
 
 
 def class_gated_iou(track_boxes: np.ndarray, track_classes: np.ndarray,

@@ -17,14 +17,22 @@ from roadsight.track.runner import build_tracker
 
 @dataclass(frozen=True)
 class TrackerSpeed:
+    """Best-of-three timing; ``cpu_seconds`` (process time) is what a busy machine does not
+    inflate, ``seconds`` (wall) is what a user waits."""
+
     tracker: str
     objects: int
     frames: int
     seconds: float
+    cpu_seconds: float
 
     @property
     def frames_per_second(self) -> float:
         return self.frames / self.seconds
+
+    @property
+    def cpu_frames_per_second(self) -> float:
+        return self.frames / self.cpu_seconds
 
     @property
     def ms_per_frame(self) -> float:
@@ -55,14 +63,18 @@ def busy_scene(n_objects: int, n_frames: int, seed: int = 0,
 
 def measure_tracker(name: str, n_objects: int = 30, n_frames: int = 1000,
                     seed: int = 0) -> TrackerSpeed:
-    """Wall time of ``update`` alone (scene generated beforehand), best of three runs."""
+    """Wall and CPU time of ``update`` alone (scene generated beforehand), best of three runs.
+
+    Single-threaded numpy work: run it with one BLAS/OpenMP thread for a one-core figure.
+    """
     frames = busy_scene(n_objects, n_frames, seed)
     tracker = build_tracker(name)
-    best = float("inf")
+    best_wall = best_cpu = float("inf")
     for _ in range(3):
         tracker.reset()
-        start = time.perf_counter()
+        wall, cpu = time.perf_counter(), time.process_time()
         for boxes, scores, classes in frames:
             tracker.update(boxes, scores, classes)
-        best = min(best, time.perf_counter() - start)
-    return TrackerSpeed(name, n_objects, n_frames, best)
+        best_cpu = min(best_cpu, time.process_time() - cpu)
+        best_wall = min(best_wall, time.perf_counter() - wall)
+    return TrackerSpeed(name, n_objects, n_frames, best_wall, best_cpu)

@@ -36,7 +36,7 @@ import numpy as np
 
 from roadsight.track.association import assign, class_gated_iou
 from roadsight.track.kalman import XyahMotion
-from roadsight.track.state import FrameTracks, Track, stack_state, store_state
+from roadsight.track.state import FrameTracks, TableTracker
 
 
 @dataclass(frozen=True)
@@ -57,7 +57,7 @@ class ByteTrackConfig:
     lost_buffer: int = 30
 
 
-class ByteTracker:
+class ByteTracker(TableTracker):
     """ByteTrack-style online multi-class tracker with OC-SORT recovery (module docstring)."""
 
     def __init__(self, config: ByteTrackConfig | None = None) -> None:
@@ -65,127 +65,112 @@ class ByteTracker:
         self.motion = XyahMotion()
         self.reset()
 
-    def reset(self) -> None:
-        self.tracks: list[Track] = []
-        self.frame = -1
-        self._next_id = 0
-
     # ------------------------------------------------------------------ the frame step
 
     def update(self, boxes: np.ndarray, scores: np.ndarray, classes: np.ndarray) -> FrameTracks:
         """Advance one frame with this frame's detections; return the tracks it reports.
 
-        Track state is stacked once per frame and every stage works on index arrays into it
-        (one batched filter step for all tracks, not one per track).
+        Every stage works on index arrays into the track table and into one IoU matrix of
+        all predicted boxes against all detections (computed once, sliced per stage).
         """
         cfg = self.config
         self.frame += 1
         boxes = np.asarray(boxes, np.float64).reshape(-1, 4)
-        tracks = self.tracks
-        mean, cov = stack_state(tracks, self.motion.dim)
-        misses = np.asarray([t.misses for t in tracks], np.int64)
-        confirmed = np.asarray([t.confirmed for t in tracks], bool)
-        track_classes = np.asarray([t.cls for t in tracks], dtype=classes.dtype)
-        last_boxes = np.asarray([t.last_box for t in tracks], np.float64).reshape(-1, 4)
+        t = self.tracks
+        misses, confirmed = t.misses, t.confirmed
 
         # 1. predict; lost tracks stop changing size
-        mean[misses > 0, 7] = 0.0
-        mean, cov = self.motion.predict(mean, cov)
-        predicted = self.motion.to_boxes(mean)
-        matched_detection = np.full(len(tracks), -1, np.int64)
+        t.mean[misses > 0, 7] = 0.0
+        t.mean, t.cov = self.motion.predict(t.mean, t.cov)
+        similarity = class_gated_iou(self.motion.to_boxes(t.mean), t.cls, boxes, classes)
+        matched_detection = np.full(len(t), -1, np.int64)
 
-        def match(rows: np.ndarray, reference: np.ndarray, det: np.ndarray,
-                  gate: float) -> tuple[np.ndarray, np.ndarray]:
-            """Assign track ``rows`` (boxes from ``reference``) to detections ``det``."""
+        def match(rows: np.ndarray, det: np.ndarray, gate: float,
+                  on_last_box: bool = False) -> tuple[np.ndarray, np.ndarray]:
+            """Assign track ``rows`` to detections ``det``; return what stays unmatched."""
             if len(rows) == 0 or len(det) == 0:
                 return rows, det
-            similarity = class_gated_iou(reference[rows], track_classes[rows], boxes[det],
-                                         classes[det])
-            result = assign(similarity, gate)
-            matched_detection[rows[result.matches[:, 0]]] = det[result.matches[:, 1]]
+            if on_last_box:
+                pairs = class_gated_iou(t.last_box[rows], t.cls[rows], boxes[det], classes[det])
+            else:
+                pairs = similarity[rows][:, det]
+            result = assign(pairs, gate)
+            matched_detection[rows[result.track_rows]] = det[result.detection_cols]
             return rows[result.unmatched_tracks], det[result.unmatched_detections]
 
         high = np.flatnonzero(scores >= cfg.high_score)
         low = np.flatnonzero((scores >= cfg.low_score) & (scores < cfg.high_score))
         # 2. high stage: all confirmed tracks (tracked and lost) x high-score detections
-        rest, high = match(np.flatnonzero(confirmed), predicted, high, cfg.high_iou)
+        rest, high = match(np.flatnonzero(confirmed), high, cfg.high_iou)
         # 3. low stage: only tracks that were tracked last frame x low-score detections
-        missed_tracked, _ = match(rest[misses[rest] == 0], predicted, low, cfg.low_iou)
+        missed_tracked, _ = match(rest[misses[rest] == 0], low, cfg.low_iou)
         rest = np.concatenate([rest[misses[rest] > 0], missed_tracked])
         # 4. observation-centric recovery on the last observed box
         if cfg.recovery:
-            recent = misses[rest] < cfg.recovery_frames
-            still, high = match(rest[recent], last_boxes, high, cfg.recovery_iou)
-            rest = np.concatenate([rest[~recent], still])
+            _, high = match(rest[misses[rest] < cfg.recovery_frames], high, cfg.recovery_iou,
+                            on_last_box=True)
         # 5. tentative tracks x remaining high-score detections
-        dropped, high = match(np.flatnonzero(~confirmed), predicted, high, cfg.tentative_iou)
+        _, high = match(np.flatnonzero(~confirmed), high, cfg.tentative_iou)
 
         matched = np.flatnonzero(matched_detection >= 0)
-        self._observe(matched, matched_detection[matched], mean, cov, boxes)
-        store_state(tracks, mean, cov)
-        for row in range(len(tracks)):
-            tracks[row].detection = -1
-        for row, det in zip(matched, matched_detection[matched], strict=True):
-            track = tracks[row]
-            track.snapshot = (mean[row], cov[row])
-            track.last_box, track.last_frame = boxes[det], self.frame
-            track.hits += 1
-            track.hit_streak += 1
-            track.misses = 0
-            track.score = float(scores[det])
-            track.detection = int(det)
-            track.confirmed = track.confirmed or track.hit_streak >= cfg.min_hits
+        det = matched_detection[matched]
+        self._observe(matched, det, boxes)
+        t.detection = matched_detection
+        t.snapshot_mean[matched], t.snapshot_cov[matched] = t.mean[matched], t.cov[matched]
+        t.last_box[matched], t.last_frame[matched] = boxes[det], self.frame
+        t.hit_streak[matched] += 1
+        t.misses[matched] = 0
+        t.score[matched] = scores[det]
+        t.confirmed[matched] |= t.hit_streak[matched] >= cfg.min_hits
         # 8. unmatched confirmed tracks coast; unmatched tentative ones are dropped
-        for row in rest:
-            tracks[row].misses += 1
-            tracks[row].hit_streak = 0
-        gone = set(dropped.tolist())
-        self.tracks = [t for row, t in enumerate(tracks)
-                       if row not in gone and t.misses <= cfg.lost_buffer]
+        unmatched = matched_detection < 0
+        coasting = unmatched & confirmed
+        t.misses[coasting] += 1
+        t.hit_streak[coasting] = 0
+        keep = ~(unmatched & ~confirmed) & (t.misses <= cfg.lost_buffer)
+        if not keep.all():
+            self.tracks = t.select(keep)
 
         # 6. births from confident leftovers
-        for det in high[scores[high] >= cfg.new_track_score]:
-            new_mean, new_cov = self.motion.initiate(boxes[det:det + 1])
-            self.tracks.append(Track(
-                track_id=self._next_id, cls=classes[det], mean=new_mean[0], cov=new_cov[0],
-                score=float(scores[det]), last_box=boxes[det], last_frame=self.frame,
-                confirmed=self.frame == 0 or cfg.min_hits <= 1, detection=int(det),
-                snapshot=(new_mean[0], new_cov[0]),
-            ))
-            self._next_id += 1
+        born = high[scores[high] >= cfg.new_track_score]
+        self._start_tracks(boxes[born], scores[born], classes[born], born,
+                           confirmed=self.frame == 0 or cfg.min_hits <= 1)
+        t = self.tracks
+        return self._report(t.confirmed & (t.detection >= 0), classes.dtype)
 
-        reported = [t for t in self.tracks if t.confirmed and t.detection >= 0]
-        state, _ = stack_state(reported, self.motion.dim)
-        return FrameTracks.from_tracks(reported, self.motion.to_boxes(state), classes.dtype)
-
-    def _observe(self, rows: np.ndarray, det: np.ndarray, mean: np.ndarray, cov: np.ndarray,
-                 boxes: np.ndarray) -> None:
+    def _observe(self, rows: np.ndarray, det: np.ndarray, boxes: np.ndarray) -> None:
         """Kalman update of the matched ``rows`` in place (7. a virtual path after a gap)."""
         if len(rows) == 0:
             return
-        gap = self.frame - np.asarray([self.tracks[r].last_frame for r in rows])
+        t = self.tracks
+        gap = self.frame - t.last_frame[rows]
         redo = (gap > 1) & self.config.virtual_reupdate
         direct = rows[~redo]
         if len(direct):
-            mean[direct], cov[direct] = self.motion.update(mean[direct], cov[direct],
-                                                           boxes[det[~redo]])
+            t.mean[direct], t.cov[direct] = self.motion.update(t.mean[direct], t.cov[direct],
+                                                               boxes[det[~redo]])
         if redo.any():
-            self._reupdate_along_paths(rows[redo], boxes[det[redo]], gap[redo], mean, cov)
+            self._reupdate_along_paths(rows[redo], boxes[det[redo]], gap[redo])
 
-    def _reupdate_along_paths(self, rows: np.ndarray, observed: np.ndarray, gap: np.ndarray,
-                              mean: np.ndarray, cov: np.ndarray) -> None:
+    def _reupdate_along_paths(self, rows: np.ndarray, observed: np.ndarray,
+                              gap: np.ndarray) -> None:
         """OC-SORT ORU: replay each gap from the last observation with interpolated boxes.
 
-        All re-found tracks step together; a track whose gap is shorter stops early.
+        All re-found tracks step together, longest gap first, so that the tracks still on
+        their path at step s are a prefix of the batch (slices, no gathering); the virtual
+        boxes of every step are interpolated and converted to measurements in one go.
         """
-        tracks = [self.tracks[r] for r in rows]
-        path_mean = np.array([t.snapshot[0] for t in tracks])
-        path_cov = np.array([t.snapshot[1] for t in tracks])
-        last = np.array([t.last_box for t in tracks])
-        for step in range(1, int(gap.max()) + 1):
-            active = np.flatnonzero(gap >= step)
-            fraction = (step / gap[active])[:, None]
-            virtual = last[active] + (observed[active] - last[active]) * fraction
-            m, c = self.motion.predict(path_mean[active], path_cov[active])
-            path_mean[active], path_cov[active] = self.motion.update(m, c, virtual)
-        mean[rows], cov[rows] = path_mean, path_cov
+        order = np.argsort(-gap, kind="stable")
+        rows, observed, gap = rows[order], observed[order], gap[order]
+        t = self.tracks
+        mean, cov = t.snapshot_mean[rows], t.snapshot_cov[rows]
+        last = t.last_box[rows]
+        steps = np.arange(1, int(gap[0]) + 1)
+        fraction = (steps[:, None] / gap[None, :])[:, :, None]          # (S, K, 1)
+        virtual = last + (observed - last) * fraction                    # (S, K, 4)
+        measured = self.motion.to_measurement(virtual.reshape(-1, 4)).reshape(virtual.shape)
+        on_path = np.searchsorted(-gap, -steps, side="right")            # (S,) prefix sizes
+        for step, k in enumerate(on_path):
+            m, c = self.motion.predict(mean[:k], cov[:k])
+            mean[:k], cov[:k] = self.motion.update_measured(m, c, measured[step, :k])
+        t.mean[rows], t.cov[rows] = mean, cov

@@ -19,7 +19,7 @@ import numpy as np
 
 from roadsight.track.association import assign, class_gated_iou
 from roadsight.track.kalman import SortMotion
-from roadsight.track.state import FrameTracks, Track, stack_state, store_state
+from roadsight.track.state import FrameTracks, TableTracker
 
 
 @dataclass(frozen=True)
@@ -32,7 +32,7 @@ class SortConfig:
     min_score: float = 0.5
 
 
-class SortTracker:
+class SortTracker(TableTracker):
     """The SORT baseline; see the module docstring for its rules."""
 
     def __init__(self, config: SortConfig | None = None) -> None:
@@ -40,53 +40,34 @@ class SortTracker:
         self.motion = SortMotion()
         self.reset()
 
-    def reset(self) -> None:
-        self.tracks: list[Track] = []
-        self.frame = -1
-        self._next_id = 0
-
     def update(self, boxes: np.ndarray, scores: np.ndarray, classes: np.ndarray) -> FrameTracks:
         """Advance one frame with this frame's detections; return the tracks it reports."""
         cfg = self.config
         self.frame += 1
-        keep = scores >= cfg.min_score
-        index = np.flatnonzero(keep)
-        boxes, scores, classes = boxes[keep], scores[keep], classes[keep]
+        index = np.flatnonzero(scores >= cfg.min_score)
+        boxes, scores, classes = boxes[index], scores[index], classes[index]
 
-        mean, cov = self.motion.predict(*stack_state(self.tracks, self.motion.dim))
-        store_state(self.tracks, mean, cov)
-        predicted = self.motion.to_boxes(mean)
-        track_classes = np.asarray([t.cls for t in self.tracks], dtype=classes.dtype)
-        result = assign(class_gated_iou(predicted, track_classes, boxes, classes), cfg.iou_gate)
+        t = self.tracks
+        t.mean, t.cov = self.motion.predict(t.mean, t.cov)
+        result = assign(class_gated_iou(self.motion.to_boxes(t.mean), t.cls, boxes, classes),
+                        cfg.iou_gate)
+        rows, cols = result.track_rows, result.detection_cols
+        t.detection = np.full(len(t), -1, np.int64)
+        if len(rows):
+            t.mean[rows], t.cov[rows] = self.motion.update(t.mean[rows], t.cov[rows],
+                                                           boxes[cols])
+            t.hit_streak[rows] += 1
+            t.misses[rows] = 0
+            t.score[rows] = scores[cols]
+            t.detection[rows] = index[cols]
+        missed = result.unmatched_tracks
+        t.misses[missed] += 1
+        t.hit_streak[missed] = 0
+        alive = t.misses < cfg.max_age
+        if not alive.all():
+            self.tracks = t.select(alive)
 
-        for track in self.tracks:
-            track.detection = -1
-        if len(result.matches):
-            rows, cols = result.matches[:, 0], result.matches[:, 1]
-            matched = [self.tracks[r] for r in rows]
-            new_mean, new_cov = self.motion.update(mean[rows], cov[rows], boxes[cols])
-            store_state(matched, new_mean, new_cov)
-            for track, col in zip(matched, cols, strict=True):
-                track.hits += 1
-                track.hit_streak += 1
-                track.misses = 0
-                track.score = float(scores[col])
-                track.detection = int(index[col])
-        for row in result.unmatched_tracks:
-            track = self.tracks[row]
-            track.misses += 1
-            track.hit_streak = 0
-        self.tracks = [t for t in self.tracks if t.misses < cfg.max_age]
-
-        for col in result.unmatched_detections:
-            new_mean, new_cov = self.motion.initiate(boxes[col:col + 1])
-            self.tracks.append(Track(
-                track_id=self._next_id, cls=classes[col], mean=new_mean[0], cov=new_cov[0],
-                score=float(scores[col]), last_box=boxes[col], last_frame=self.frame,
-                detection=int(index[col]),
-            ))
-            self._next_id += 1
-
-        reported = [t for t in self.tracks if t.detection >= 0 and t.hit_streak >= cfg.min_hits]
-        state, _ = stack_state(reported, self.motion.dim)
-        return FrameTracks.from_tracks(reported, self.motion.to_boxes(state), classes.dtype)
+        new = result.unmatched_detections
+        self._start_tracks(boxes[new], scores[new], classes[new], index[new], confirmed=False)
+        t = self.tracks
+        return self._report((t.detection >= 0) & (t.hit_streak >= cfg.min_hits), classes.dtype)
