@@ -12,8 +12,12 @@ import click
 def command(frames: int, seed: int) -> None:
     """Object frames per second at 1242x375 in one process (target: at least 10).
 
-    Prints the speed of generating a frame (scene, render, labels) in wall-clock and CPU
-    time, and of generating and writing it (PNG image + label file).
+    Prints the speed of generating a frame (scene, render, labels) and of generating and
+    writing it (PNG image + label file) on one thread, each in wall-clock frames per second
+    and in frames per CPU-second, and the wall-clock speed with the writer thread that
+    `data synth object` uses. The bar (generate + write on one core) applies to wall clock
+    on a quiet machine; on a loaded one quote the frames per CPU-second, which other
+    processes distort least.
     """
     from roadsight.synth.benchmark import benchmark
 

@@ -46,6 +46,26 @@ def _dashes(along: np.ndarray, period: float, dash: float, foot_s: np.ndarray) -
     return np.where(foot_s > 0.35 * period, dash / period, on)
 
 
+def _band(slope: np.ndarray, offset: np.ndarray, lat0, lat1, width: int) -> np.ndarray:
+    """Flat indices (row * width + column) of the pixels whose lateral offset may lie in
+    [lat0, lat1], given ``lat = slope * column + offset`` per row (a pixel of margin).
+
+    Markings cover a few percent of the ground, so they are shaded on these pixels only,
+    not on every ground pixel as a dense array would.
+    """
+    with np.errstate(divide="ignore", invalid="ignore"):
+        c0 = (lat0 - offset) / slope
+        c1 = (lat1 - offset) / slope
+    lo = np.ceil(np.fmin(c0, c1)) - 1
+    hi = np.floor(np.fmax(c0, c1)) + 1
+    ok = np.isfinite(lo) & np.isfinite(hi)
+    lo = np.where(ok, np.clip(lo, 0, width), 0).astype(np.int64)
+    hi = np.where(ok, np.clip(hi, -1, width - 1), -1).astype(np.int64)
+    n = np.maximum(hi - lo + 1, 0)
+    row = np.repeat(np.arange(len(n)), n)
+    return row * width + lo[row] + (np.arange(int(n.sum())) - np.repeat(np.cumsum(n) - n, n))
+
+
 def centreline_rows(camera: Camera, pose: CameraPose, road: Road, s_cam: float,
                     depth: np.ndarray):
     """Per image row: the centreline's camera x, its heading relative to the camera, its s.
@@ -75,6 +95,73 @@ def centreline_rows(camera: Camera, pose: CameraPose, road: Road, s_cam: float,
     return (np.interp(depth, zc, xc), np.interp(depth, zc, psi), np.interp(depth, zc, s), valid)
 
 
+def _tile_index(along: np.ndarray, lat: np.ndarray, scale: float) -> np.ndarray:
+    """Flat index into a TILE x TILE noise tile of the ground point (along, lat) * scale."""
+    row = (along * np.float32(scale)).astype(np.int32)
+    row &= TILE - 1
+    row <<= 8
+    col = (lat * np.float32(scale)).astype(np.int32)
+    col &= TILE - 1
+    row |= col
+    return row
+
+
+def _paint_markings(colour: np.ndarray, sec, look: Look, lat: np.ndarray, along: np.ndarray,
+                    slope: np.ndarray, offset: np.ndarray, psi: np.ndarray, s_row: np.ndarray,
+                    foot_u: np.ndarray, foot_s: np.ndarray, grain: np.ndarray,
+                    crosswalks: tuple[float, ...]) -> None:
+    """Painted lines and zebra crossings, shaded on the pixels near them only.
+
+    ``colour`` (3, G, W) are the ground rows; ``grain`` their fine noise (paint is worn too).
+    Where bands overlap (a zebra over a centre line), the more covering paint wins.
+    """
+    W = lat.shape[1]
+    lat_f, along_f = lat.reshape(-1), along.reshape(-1)
+    lw = sec.lane_width
+    lines = []  # (lateral centre, width, dash period and length or None)
+    if sec.lanes_left and sec.lanes_right:
+        lines.append((0.0, 0.15, None if sec.centre_solid else (9.0, 3.0)))
+    lines += [(k * lw, 0.12, (12.0, 4.0)) for k in range(1, sec.lanes_right)]
+    lines += [(-k * lw, 0.12, (12.0, 4.0)) for k in range(1, sec.lanes_left)]
+    if sec.edge_lines:
+        lines.append((sec.lanes_right * lw - 0.1, 0.15, None))
+        if sec.lanes_left:
+            lines.append((-sec.lanes_left * lw + 0.1, 0.15, None))
+    half_foot = 0.5 * foot_u.astype(np.float64)
+    pixels, covers = [], []
+    for centre, width, dashes in lines:
+        px = _band(slope, offset, centre - 0.5 * width - half_foot, centre + 0.5 * width +
+                   half_foot, W)
+        cover = _line(lat_f[px], centre, width, foot_u[px // W])
+        if dashes is not None:
+            cover = cover * _dashes(along_f[px], *dashes, foot_s[px // W])
+        pixels.append(px)
+        covers.append(cover)
+    e_l, e_r = sec.road_edge(-1), sec.road_edge(1)
+    for s0 in crosswalks:
+        # Rows whose stretch of road can reach [s0, s0 + 4) (along = s_row + lat tan(psi)).
+        reach = max(e_l, e_r) * np.abs(np.tan(psi))
+        near = (s_row - reach < s0 + 4.0) & (s_row + reach >= s0)
+        px = _band(np.where(near, slope, np.nan), offset, -(e_l - 0.3), e_r - 0.3, W)
+        lat_px, along_px = lat_f[px], along_f[px]
+        edge = np.where(lat_px >= 0, np.float32(e_r), np.float32(e_l))
+        zebra = (along_px >= s0) & (along_px < s0 + 4.0) & (np.abs(lat_px) < edge - 0.3)
+        pixels.append(px)
+        covers.append(zebra * _line(lat_px % 1.2, 0.6, 0.6, foot_u[px // W]))
+    if not pixels:
+        return
+    px = np.concatenate(pixels)
+    cover = np.concatenate(covers).astype(np.float32)
+    order = np.argsort(px, kind="stable")
+    px, cover = px[order], cover[order]
+    first = np.flatnonzero(np.concatenate([[True], px[1:] != px[:-1]]))
+    hit = px[first]
+    cover = np.maximum.reduceat(cover, first) * (0.85 + 0.1 * grain.reshape(-1)[hit])
+    for c in range(3):
+        plane = colour[c].reshape(-1)  # a view: the ground rows of one output plane
+        plane[hit] += cover * (look.marking[c] - plane[hit])
+
+
 def ground_and_sky(camera: Camera, pose: CameraPose, road: Road, s_cam: float, look: Look,
                    crosswalks: tuple[float, ...] = ()) -> tuple[np.ndarray, np.ndarray]:
     """(3, H, W) colours of the road plane and sky, and (H,) ground depth per row (inf: sky)."""
@@ -93,67 +180,62 @@ def ground_and_sky(camera: Camera, pose: CameraPose, road: Road, s_cam: float, l
     if g0 >= H:
         return out, depth_row
     z = depth_row[g0:].astype(np.float32)
-    cols = np.arange(W, dtype=np.float32)
-    x = (cols[None, :] - camera.cx) * (z[:, None] / camera.fx)
     xc, psi, s_row, valid = centreline_rows(camera, pose, road, s_cam, z.astype(np.float64))
-    cos_p = np.cos(psi).astype(np.float32)
-    sin_p = np.sin(psi).astype(np.float32)
-    dx = x - xc.astype(np.float32)[:, None]
-    lat = dx * cos_p[:, None]
-    along = s_row.astype(np.float32)[:, None] + dx * sin_p[:, None]
-    foot_u = (z / camera.fx)[:, None].astype(np.float32) + np.float32(1e-3)
-    foot_s = (z * z / (camera.fy * camera.mount_height)).astype(np.float32)[:, None]
+    # On each row (the camera is level) a pixel's lateral offset from the centreline and its
+    # arc length are affine in its column: lat = slope * column + offset, along likewise.
+    # slope > 0 on the rows of the visible stretch, whose heading stays within 80 degrees
+    # of the camera's (see centreline_rows).
+    ratio = z.astype(np.float64) / camera.fx
+    slope = ratio * np.cos(psi)
+    offset = -(camera.cx * ratio + xc) * np.cos(psi)
+    cols = np.arange(W, dtype=np.float32)
+    lat = cols * slope.astype(np.float32)[:, None]
+    lat += offset.astype(np.float32)[:, None]
+    along = cols * (ratio * np.sin(psi)).astype(np.float32)[:, None]
+    along += (s_row - (camera.cx * ratio + xc) * np.sin(psi)).astype(np.float32)[:, None]
+    foot_u = (z / camera.fx).astype(np.float32) + np.float32(1e-3)
+    foot_s = (z * z / (camera.fy * camera.mount_height)).astype(np.float32)
+    slope[~valid] = np.nan  # rows beyond the visible stretch: no runs, no paint
     sec = road.section
-    right = lat >= 0
-    alat = np.abs(lat)
-    edge = np.where(right, np.float32(sec.road_edge(1)), np.float32(sec.road_edge(-1)))
-    walk = np.where(right, np.float32(sec.sidewalk_right), np.float32(sec.sidewalk_left))
-    # Material per pixel: 0 paving, 1 grass, 2 sidewalk, 3 curb, 4 asphalt.
-    mat = np.where(right, np.uint8(sec.verge_grass_right), np.uint8(sec.verge_grass_left))
-    beyond = alat - edge
-    on_walk = (beyond >= 0) & (beyond < walk)
-    mat[on_walk] = 2
-    mat[on_walk & (beyond < 0.25)] = 3
-    mat[beyond < 0] = 4
-    mat[~valid] = 1 if (sec.verge_grass_right or sec.verge_grass_left) else 0
+    # Material per pixel: 0 paving, 1 grass, 2 sidewalk, 3 curb, 4 asphalt. Across a row it
+    # changes at lateral offsets only (verge, sidewalk, curb, asphalt, curb, sidewalk,
+    # verge), so each row is a few runs: material changes scattered at the columns where
+    # they start, then summed along the row.
+    e_l, e_r = sec.road_edge(-1), sec.road_edge(1)
+    w_l, w_r = sec.sidewalk_left, sec.sidewalk_right
+    steps = [(-e_l - w_l, 2), (-e_l - min(w_l, 0.25), 3), (-e_l, 4), (e_r, 3),
+             (e_r + min(w_r, 0.25), 2), (e_r + w_r, int(sec.verge_grass_right))]
+    runs = np.zeros((len(z), W + 1), np.intp)
+    runs[:, 0] = int(sec.verge_grass_left)
+    previous = int(sec.verge_grass_left)
+    g_rows = np.arange(len(z))
+    for lat_k, material in steps:
+        with np.errstate(invalid="ignore"):
+            col = np.ceil((lat_k - offset) / slope)
+        ok = np.isfinite(col)
+        np.add.at(runs, (g_rows[ok], np.clip(col[ok], 0, W).astype(np.intp)),
+                  material - previous)
+        previous = material
+    runs[~valid] = 0
+    runs[~valid, 0] = 1 if (sec.verge_grass_right or sec.verge_grass_left) else 0
+    mat = np.cumsum(runs[:, :W], axis=1)
     palette = np.stack([look.paving, look.grass, look.sidewalk, look.curb, look.asphalt]).astype(
         np.float32)
     fine, soft = noise_tiles()
-    grain = fine.ravel()[(((along * 6).astype(np.int32) & (TILE - 1)) << 8)
-                         | ((lat * 6).astype(np.int32) & (TILE - 1))]
-    blotch = soft.ravel()[(((along * 0.7).astype(np.int32) & (TILE - 1)) << 8)
-                          | ((lat * 0.7).astype(np.int32) & (TILE - 1))]
-    amp = np.array([0.07, 0.18, 0.07, 0.04, 0.07], np.float32)
-    shade = 1.0 + 0.06 * grain + amp[mat] * blotch
+    grain = fine.reshape(-1).take(_tile_index(along, lat, 6.0))
+    shade = grain * np.float32(0.06)
+    shade += np.float32(1)
+    blotch = soft.reshape(-1).take(_tile_index(along, lat, 0.7))  # soft blotches
+    blotch *= np.array([0.07, 0.18, 0.07, 0.04, 0.07], np.float32).take(mat)
+    shade += blotch
     # Sidewalk slabs: faint joints every metre along the walk.
-    joint = (along - np.floor(along)) < np.maximum(0.05, foot_s)
-    shade -= np.float32(0.1) * (joint & (mat == 2))
-    mat = mat.astype(np.intp)
+    walk = np.flatnonzero(mat == 2)
+    walk_along = along.reshape(-1)[walk]
+    joint = (walk_along - np.floor(walk_along)) < np.maximum(0.05, foot_s[walk // W])
+    shade.reshape(-1)[walk[joint]] -= np.float32(0.1)
     colour = out[:, g0:]  # shaded in place: the ground rows of the output
     for c, tone in enumerate(np.ascontiguousarray(palette.T)):
         np.multiply(tone.take(mat), shade, out=colour[c])
-    paint = np.zeros_like(lat)
-    lw = sec.lane_width
-    if sec.lanes_left and sec.lanes_right:
-        centre = _line(lat, 0.0, 0.15, foot_u)
-        if not sec.centre_solid:
-            centre = centre * _dashes(along, 9.0, 3.0, foot_s)
-        paint = np.maximum(paint, centre)
-    for k in range(1, sec.lanes_right):
-        paint = np.maximum(paint, _line(lat, k * lw, 0.12, foot_u) * _dashes(along, 12.0, 4.0,
-                                                                             foot_s))
-    for k in range(1, sec.lanes_left):
-        paint = np.maximum(paint, _line(lat, -k * lw, 0.12, foot_u) * _dashes(along, 12.0, 4.0,
-                                                                              foot_s))
-    if sec.edge_lines:
-        paint = np.maximum(paint, _line(lat, sec.lanes_right * lw - 0.1, 0.15, foot_u))
-        if sec.lanes_left:
-            paint = np.maximum(paint, _line(lat, -sec.lanes_left * lw + 0.1, 0.15, foot_u))
-    for s0 in crosswalks:
-        zebra = (along >= s0) & (along < s0 + 4.0) & (alat < edge - 0.3)
-        stripe = _line((lat % 1.2), 0.6, 0.6, foot_u)
-        paint = np.maximum(paint, zebra * stripe)
-    paint = paint * valid[:, None] * (0.85 + 0.1 * grain)
-    for c in range(3):
-        colour[c] += paint * (look.marking[c] - colour[c])
+    _paint_markings(colour, sec, look, lat, along, slope, offset, psi, s_row, foot_u, foot_s,
+                    grain, crosswalks)
     return out, depth_row

@@ -22,13 +22,13 @@ from roadsight.formats.kitti_object import (
     ObjectLabels,
     random_split,
     write_calib,
-    write_image,
     write_labels,
     write_split,
 )
 from roadsight.synth.camera import KITTI_BASELINE, Camera
 from roadsight.synth.labels import LabelRules, frame_labels, to_object_labels
 from roadsight.synth.layout import street_scene
+from roadsight.synth.png import write_png
 from roadsight.synth.road import CameraPose
 from roadsight.synth.scene import Scene
 from roadsight.synth.write_behind import write_behind
@@ -84,7 +84,7 @@ def frame_id(index: int) -> str:
 
 def _write_frame(kitti: KittiObjectRoot, index: int, frame: ObjectFrame, camera: Camera) -> None:
     fid = frame_id(index)
-    write_image(kitti.image_path(fid), frame.image)
+    write_png(kitti.image_path(fid), frame.image)
     write_labels(kitti.label_path(fid), frame.labels)
     write_calib(kitti.calib_path(fid), calib_for(camera))
 

@@ -1,13 +1,14 @@
-"""A z-buffered scanline-free rasterizer for convex faces, in vectorized numpy.
+"""A z-buffered rasterizer for convex faces, in vectorized numpy.
 
-Every face is rasterized inside its own screen bounding box with edge functions evaluated on
-the pixel centres of that box (one broadcast for all edges), and depth is interpolated as
-1/z, which is affine in screen space for a planar face. Culling, projection, shading and the
-plane/edge coefficients of all faces are computed at once; the Python loop only visits faces
-that survive culling. While drawing, every labelled object also accumulates the mask of its
-own pixels as if it were alone in the world — the amodal mask its label box and occlusion
-level come from.
-"""
+A convex face covers one span of columns on each of its rows, found from its edge functions
+for all faces and rows at once; depth is interpolated as 1/z, which is affine in screen
+space for a planar face. Small faces (most of them: far trees, wheels, limbs) are expanded
+to one fragment per covered pixel centre and depth-tested together; large faces are drawn
+one by one on their bounding box, nearest first, and skipped when their box is already
+covered by nearer surfaces. Culling, projection, shading and the plane/edge coefficients of
+all faces are computed at once. While drawing, every labelled object also accumulates the
+mask of its own pixels as if it were alone in the world — the amodal mask its label box
+and occlusion level come from."""
 
 from __future__ import annotations
 
@@ -20,7 +21,7 @@ from roadsight.synth.mesh import Mesh, concat
 
 NEAR = 0.15  # metres: faces are clipped against this plane before projection
 BACKGROUND = -1  # face index of pixels that show the road plane or the sky
-SMALL = (6, 14, 30)  # faces whose box fits these sizes (px) are drawn in batches, per size
+SMALL = 30  # faces whose box is smaller than this (px) both ways are drawn in one batch
 
 
 @dataclass
@@ -122,96 +123,118 @@ def _subset(mesh: Mesh, faces: np.ndarray) -> Mesh:
                 mesh.normal[faces])
 
 
-def _edge_table(faces: np.ndarray, start, count, edges) -> tuple[np.ndarray, ...]:
-    """(P, k) edge coefficients of ``faces``; padding edges are 0*u + 0*v + 1 >= 0 (inside)."""
+def _span_coefficients(faces: np.ndarray, start, count, edges) -> tuple[np.ndarray, ...]:
+    """(P, k) coefficients of each edge's column bound ``u = b v + c`` on a row ``v``.
+
+    Edge E = a u + b' v + c' >= 0 bounds u from below where a > 0 (u >= -(b' v + c') / a) and
+    from above where a < 0; the other entries (and the padding up to k corners) are NaN,
+    which ``fmax``/``fmin`` skip. Also (P, k) ``level_b, level_c`` of the level edges (a = 0:
+    a row is outside where b' v + c' < 0; 0 v + 1 elsewhere, which never excludes a row) and
+    (P,) whether a face has a level edge at all.
+    """
     ea, eb, ec = edges
     slot = np.arange(int(count[faces].max()))
     real = slot[None, :] < count[faces][:, None]
     vidx = np.where(real, start[faces][:, None] + slot[None, :], 0)
-    return (np.where(real, ea[vidx], 0.0), np.where(real, eb[vidx], 0.0),
-            np.where(real, ec[vidx], 1.0))
-
-
-def _draw_small(faces: np.ndarray, size: int, box, start, count, edges, plane, obj, face_buf,
-                inv_depth, masks) -> None:
-    """Rasterize many small faces at once: (P, size, size) pixel grids, then resolve depth.
-
-    Per-face Python overhead dominates for faces of a few pixels (far trees, wheels, limbs),
-    so they are expanded to fragments together; the nearest fragment per pixel is found by
-    sorting, then depth-tested against the buffer as a whole. The z-buffer is a minimum, so
-    the result does not depend on the order in which faces are drawn.
-    """
-    if len(faces) == 0:
-        return
-    W = face_buf.shape[1]
-    x0, x1, y0, y1 = (b[faces] for b in box)
-    A, B, C = _edge_table(faces, start, count, edges)
-    k = A.shape[1]
-    g = np.arange(size)
-    u = (x0[:, None] + g[None, :]).astype(np.float64)  # (P, S)
-    v = (y0[:, None] + g[None, :]).astype(np.float64)
-    inside = np.ones((len(faces), size, size), bool)
-    for j in range(k):
-        inside &= (A[:, j, None, None] * u[:, None, :] + (B[:, j, None] * v + C[:, j, None])[
-            :, :, None]) >= 0
-    inside &= (g[None, None, :] <= (x1 - x0)[:, None, None]) & (g[None, :, None] <= (y1 - y0)[
-        :, None, None])
-    p, iy, ix = np.nonzero(inside)
-    if len(p) == 0:
-        return
-    f = faces[p]
-    px, py = x0[p] + ix, y0[p] + iy
-    pa, pb, pc = plane
-    iz = (pa[f] * px + pb[f] * py + pc[f]).astype(np.float32)
-    pix = py * W + px
-    # Sort by (pixel, 1/z) as one int64 key: the float's bits, made monotone for negatives,
-    # below the pixel index. Stable, so it orders exactly as a lexsort would, at half the cost.
-    bits = iz.view(np.int32).astype(np.int64)
-    bits ^= (bits >> 31) & 0x7FFFFFFF
-    order = np.argsort((pix.astype(np.int64) << 32) + (bits + 2**31), kind="stable")
-    pix_s, iz_s, f_s = pix[order], iz[order], f[order]
-    last = np.ones(len(pix_s), bool)
-    last[:-1] = pix_s[1:] != pix_s[:-1]
-    pix_s, iz_s, f_s = pix_s[last], iz_s[last], f_s[last]
-    flat_z = inv_depth.reshape(-1)
-    win = iz_s > flat_z[pix_s]
-    flat_z[pix_s[win]] = iz_s[win]
-    face_buf.reshape(-1)[pix_s[win]] = f_s[win]
-    o = obj[f]
-    for ob in np.unique(o[o >= 0]):
-        sel = o == ob
-        ox, oy, m = masks[int(ob)]
-        m[py[sel] - oy, px[sel] - ox] = True
+    a, b, c = ea[vidx], eb[vidx], ec[vidx]
+    level = real & (np.abs(a) < 1e-12)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        slope, offset = -b / a, -c / a
+    lower, upper = real & (a > 0) & ~level, real & (a < 0) & ~level
+    return (np.where(lower, slope, np.nan), np.where(lower, offset, np.nan),
+            np.where(upper, slope, np.nan), np.where(upper, offset, np.nan),
+            np.where(level, b, 0.0), np.where(level, c, 1.0), level.any(axis=1))
 
 
 def _spans(faces: np.ndarray, box, start, count, edges, plane, rows: np.ndarray):
-    """Per-row inside spans of the large faces ``faces``, all at once.
+    """Per-row inside spans of the convex faces ``faces``, all at once.
 
     A convex face covers one span [lo, hi] of each of its rows: the columns where every edge
     function is >= 0. Solving that for every (face, row) pair in one broadcast leaves the
-    per-face loop of the rasterizer only the depth test. Returns float32 lo, hi and the
-    row part of 1/z (pb v + pc) per row of the stacked faces, and each face's first row.
+    drawing only the depth test. Faces of up to four corners (nearly all) are solved apart
+    from the rest, so that the few octagons (wheels) do not pad every quad to eight edges.
+    Returns, per row of the stacked faces (face by face, top to bottom): float32 lo, hi (NaN
+    or lo > hi: an empty row), the row part of 1/z (pb v + pc), the row's index into
+    ``faces`` and its image row; and each face's first row in the stack.
     """
     y0, y1 = (b[faces] for b in box)
     heights = y1 - y0 + 1
     first_row = (np.cumsum(heights) - heights).astype(np.int64)
-    if len(faces) == 0:
-        empty = np.zeros(0, np.float32)
-        return empty, empty, empty, first_row
-    pb, pc = plane
-    A, B, C = _edge_table(faces, start, count, edges)
+    n_rows = int(heights.sum())
     owner = np.repeat(np.arange(len(faces)), heights)
-    vs = rows[np.arange(int(heights.sum())) - first_row[owner] + y0[owner]]
-    A = A[owner]
-    rest = B[owner] * vs[:, None] + C[owner]  # (R, k): edge value at u = 0
-    with np.errstate(divide="ignore", invalid="ignore"):
-        bound = -rest / A
-    lo = np.where(A > 0, bound, -np.inf).max(axis=1)
-    hi = np.where(A < 0, bound, np.inf).min(axis=1)
-    dead = ((np.abs(A) < 1e-12) & (rest < 0)).any(axis=1)
-    hi[dead] = -np.inf
+    vs = rows[np.arange(n_rows) - first_row[owner] + y0[owner]]
+    lo = np.empty(n_rows, np.float32)
+    hi = np.empty(n_rows, np.float32)
+    corners = count[faces]
+    local = np.empty(len(faces), np.int64)
+    for mine in (corners <= 4, corners > 4):
+        if not mine.any():
+            continue
+        local[mine] = np.arange(int(mine.sum()))
+        part = np.flatnonzero(mine[owner])
+        lo_b, lo_c, hi_b, hi_c, level_b, level_c, has_level = _span_coefficients(
+            faces[mine], start, count, edges)
+        at, v = local[owner[part]], vs[part, None]
+        lo[part] = np.fmax.reduce(lo_b[at] * v + lo_c[at], axis=1)
+        span_hi = np.fmin.reduce(hi_b[at] * v + hi_c[at], axis=1)
+        with_level = has_level[at]
+        if with_level.any():
+            w = np.flatnonzero(with_level)
+            out = ((level_b[at[w]] * v[w] + level_c[at[w]]) < 0).any(axis=1)
+            span_hi[w[out]] = -np.inf
+        hi[part] = span_hi
+    pb, pc = plane
     row_iz = (pb[faces][owner] * vs + pc[faces][owner]).astype(np.float32)
-    return lo.astype(np.float32), hi.astype(np.float32), row_iz, first_row
+    return lo, hi, row_iz, owner, vs.astype(np.int64), first_row
+
+
+def _draw_small(faces: np.ndarray, box, start, count, edges, plane, obj, face_buf, inv_depth,
+                masks) -> None:
+    """Rasterize many small faces at once: their row spans become fragments, then depth.
+
+    Per-face Python overhead dominates for faces of a few pixels (far trees, wheels, limbs),
+    so they are expanded to fragments together — one per covered pixel centre, straight from
+    the integer spans — and depth-tested against the buffer as a whole. The z-buffer is a
+    maximum of 1/z, so the result does not depend on the order in which faces are drawn.
+    """
+    if len(faces) == 0:
+        return
+    W = face_buf.shape[1]
+    x0, x1, y0, y1 = box
+    # Faces grouped by object, so that each object's fragments are one run (amodal masks).
+    faces = faces[np.argsort(obj[faces], kind="stable")]
+    pa, pb, pc = plane
+    lo, hi, row_iz, owner, v, _ = _spans(faces, (y0, y1), start, count, edges, (pb, pc),
+                                         np.arange(face_buf.shape[0], dtype=np.float64))
+    f_row = faces[owner]
+    drawn = lo <= hi  # False on empty rows (NaN bounds too)
+    c0 = np.maximum(np.ceil(np.where(drawn, lo, 0)), x0[f_row]).astype(np.int64)
+    c1 = np.minimum(np.floor(np.where(drawn, hi, -1)), x1[f_row]).astype(np.int64)
+    n = np.maximum(c1 - c0 + 1, 0)
+    total = int(n.sum())
+    if total == 0:
+        return
+    row = np.repeat(np.arange(len(n)), n)
+    px = c0[row] + (np.arange(total) - np.repeat(np.cumsum(n) - n, n))
+    py = v[row]
+    f = f_row[row]
+    iz = (pa[f] * px + row_iz[row]).astype(np.float32)
+    pix = py * W + px
+    # Depth test of all fragments at once: the buffer becomes the maximum 1/z per pixel
+    # (``maximum.at`` handles repeated pixels); a fragment wins where it beat the old buffer
+    # and equals the new one. Among equal winners the last assignment stays, deterministic.
+    flat_z = inv_depth.reshape(-1)
+    before = flat_z[pix]
+    np.maximum.at(flat_z, pix, iz)
+    win = (iz > before) & (iz == flat_z[pix])
+    face_buf.reshape(-1)[pix[win]] = f[win]
+    o = obj[f]
+    cuts = np.flatnonzero(np.diff(o)) + 1
+    for a, b in zip([0, *cuts.tolist()], [*cuts.tolist(), total], strict=True):
+        ob = int(o[a])
+        if ob >= 0:
+            ox, oy, m = masks[ob]
+            m[py[a:b] - oy, px[a:b] - ox] = True
 
 
 def rasterize(camera: Camera, layers: list[Layer], shade) -> Raster:
@@ -276,28 +299,31 @@ def rasterize(camera: Camera, layers: list[Layer], shade) -> Raster:
             masks[o] = (ox, oy, np.zeros((int(y1[sel].max()) - oy + 1,
                                           int(x1[sel].max()) - ox + 1), bool))
     extent = np.maximum(x1 - x0, y1 - y0)
-    small = live & (extent < SMALL[-1])
-    lower = -1
-    for size in SMALL:
-        tier = small & (extent < size) & (extent >= lower)
-        _draw_small(np.flatnonzero(tier), size, (x0, x1, y0, y1), start, mesh.count,
-                    (ea, eb, ec), (pa, pb, pc), obj, face_buf, inv_depth, masks)
-        lower = size
+    small = live & (extent < SMALL)
+    _draw_small(np.flatnonzero(small), (x0, x1, y0, y1), start, mesh.count, (ea, eb, ec),
+                (pa, pb, pc), obj, face_buf, inv_depth, masks)
     cols = np.arange(W, dtype=np.float32)
+    # Large faces front to back (nearest corner first): a face behind everything already
+    # drawn in its box is then skipped after one look at the z-buffer, and scenery hidden
+    # behind nearer walls is common.
+    near_iz = 1.0 / np.minimum.reduceat(V[:, 2], start)
     big = np.flatnonzero(live & ~small)
-    lo, hi, row_iz, first_row = _spans(big, (y0, y1), start, mesh.count, (ea, eb, ec),
-                                       (pb, pc), np.arange(H, dtype=np.float32))
+    big = big[np.argsort(-near_iz[big], kind="stable")]
+    lo, hi, row_iz, _, _, first_row = _spans(big, (y0, y1), start, mesh.count, (ea, eb, ec),
+                                             (pb, pc), np.arange(H, dtype=np.float32))
     # Python scalars: indexing numpy arrays one element at a time is slow in this loop.
     loop = zip(big.tolist(), x0[big].tolist(), (x1[big] + 1).tolist(), y0[big].tolist(),
                (y1[big] + 1).tolist(), first_row.tolist(), pa[big].astype(np.float32),
-               obj[big].tolist(), strict=True)
+               obj[big].tolist(), near_iz[big].tolist(), strict=True)
     lo, hi, row_iz = lo[:, None], hi[:, None], row_iz[:, None]
-    for f, fx0, fx1, fy0, fy1, r0, pa_f, o in loop:
+    for f, fx0, fx1, fy0, fy1, r0, pa_f, o, iz_max in loop:
+        zb = inv_depth[fy0:fy1, fx0:fx1]
+        if o < 0 and zb.min() >= iz_max:
+            continue  # hidden: no pixel of the face can be nearer than what is drawn
         us = cols[None, fx0:fx1]
         r = slice(r0, r0 + fy1 - fy0)
         inside = (us >= lo[r]) & (us <= hi[r])
         iz = pa_f * us + row_iz[r]
-        zb = inv_depth[fy0:fy1, fx0:fx1]
         win = inside & (iz > zb)
         np.copyto(zb, iz, where=win)
         np.copyto(face_buf[fy0:fy1, fx0:fx1], f, where=win)
@@ -313,7 +339,8 @@ def rasterize(camera: Camera, layers: list[Layer], shade) -> Raster:
             cov.alone_box = (ox + int(xs[0]), oy + int(ys[0]), ox + int(xs[-1]),
                              oy + int(ys[-1]))
     face_obj = obj.astype(np.int32)
-    face_pixels = np.bincount(face_buf[face_buf >= 0], minlength=mesh.n_faces)
+    # Shifted by one so that the background (-1) counts into a bin of its own, dropped.
+    face_pixels = np.bincount((face_buf + 1).ravel(), minlength=mesh.n_faces + 1)[1:]
     owned = face_obj >= 0
     counts = np.bincount(face_obj[owned], weights=face_pixels[owned],
                          minlength=max(coverage, default=-1) + 1)
@@ -324,53 +351,3 @@ def rasterize(camera: Camera, layers: list[Layer], shade) -> Raster:
     return Raster(face_buf, inv_depth, shade(mesh.normal, mesh.colour, depth), mesh.kind,
                   face_obj, mesh.normal, V[start], yr, np.stack([x0, y0, x1, y1], 1), depth,
                   face_pixels, coverage)
-
-
-def fill_convex(mask: np.ndarray, uv: np.ndarray) -> None:
-    """OR the pixel centres covered by the convex screen polygon ``uv`` (k, 2) into ``mask``."""
-    H, W = mask.shape
-    x0 = max(int(np.ceil(uv[:, 0].min())), 0)
-    x1 = min(int(np.floor(uv[:, 0].max())), W - 1)
-    y0 = max(int(np.ceil(uv[:, 1].min())), 0)
-    y1 = min(int(np.floor(uv[:, 1].max())), H - 1)
-    if x0 > x1 or y0 > y1:
-        return
-    p = uv
-    q = np.roll(uv, -1, axis=0)
-    area = float(np.sum(p[:, 0] * q[:, 1] - q[:, 0] * p[:, 1]))
-    if abs(area) < 1e-9:
-        return
-    d = (q - p) * np.sign(area)
-    # Edge k: -d_y (u - p_x) + d_x (v - p_y) >= 0, solved per row for the span of u.
-    vs = np.arange(y0, y1 + 1, dtype=np.float64)
-    A = -d[:, 1, None]
-    rest = d[:, 0, None] * (vs[None, :] - p[:, 1, None]) + d[:, 1, None] * p[:, 0, None]
-    with np.errstate(divide="ignore", invalid="ignore"):
-        bound = -rest / A
-    lo = np.ceil(np.where(A > 0, bound, -np.inf).max(axis=0))
-    hi = np.floor(np.where(A < 0, bound, np.inf).min(axis=0))
-    dead = ((np.abs(A) < 1e-12) & (rest < 0)).any(axis=0)
-    hi[dead] = -np.inf
-    us = np.arange(x0, x1 + 1, dtype=np.float64)
-    mask[y0:y1 + 1, x0:x1 + 1] |= (us[None, :] >= lo[:, None]) & (us[None, :] <= hi[:, None])
-
-
-def convex_hull(points: np.ndarray) -> np.ndarray:
-    """(k, 2) counter-clockwise hull of a few 2D points (Andrew's monotone chain)."""
-    pts = points[np.lexsort((points[:, 1], points[:, 0]))]
-    if len(pts) < 3:
-        return pts
-
-    def half(seq: np.ndarray) -> list[np.ndarray]:
-        chain: list[np.ndarray] = []
-        for p in seq:
-            while len(chain) >= 2 and ((chain[-1][0] - chain[-2][0]) * (p[1] - chain[-2][1])
-                                       - (chain[-1][1] - chain[-2][1]) * (p[0] - chain[-2][0])
-                                       ) <= 0:
-                chain.pop()
-            chain.append(p)
-        return chain
-
-    lower = half(pts)
-    upper = half(pts[::-1])
-    return np.array(lower[:-1] + upper[:-1])

@@ -17,7 +17,7 @@ from roadsight.synth.camera import Camera
 from roadsight.synth.ground import ground_and_sky, noise_tiles
 from roadsight.synth.look import Look
 from roadsight.synth.mesh import FACADE, FOLIAGE, GLASS
-from roadsight.synth.raster import NEAR, Layer, Raster, convex_hull, fill_convex, rasterize
+from roadsight.synth.raster import NEAR, Layer, Raster, rasterize
 from roadsight.synth.road import CameraPose, Road
 
 SHADOW_DISTANCE = 70.0  # metres: farther shadows are a few pixels and not worth drawing
@@ -49,10 +49,17 @@ def _shader(look: Look, sun_cam: np.ndarray):
 
 
 def _shadow_mask(camera: Camera, sun_cam: np.ndarray, casters: list[np.ndarray]) -> np.ndarray:
-    """Pixels of the road plane in the shadow of any caster (point sets in camera coords)."""
-    mask = np.zeros((camera.height, camera.width), bool)
+    """Pixels of the road plane in the shadow of any caster (point sets in camera coords).
+
+    Each shadow is the convex hull of the caster's points followed along the light down to
+    the plane, filled by OpenCV at 1/16 pixel precision (a shadow only darkens the ground, so
+    its edge pixels need no exact rule; labels never depend on it).
+    """
+    import cv2
+
+    mask = np.zeros((camera.height, camera.width), np.uint8)
     if sun_cam[1] > -0.05:  # sun at or below the horizon: no crisp shadows
-        return mask
+        return mask.view(bool)
     h = camera.mount_height
     for pts in casters:
         if pts[:, 2].max() < NEAR or pts[:, 2].min() > SHADOW_DISTANCE:
@@ -60,19 +67,18 @@ def _shadow_mask(camera: Camera, sun_cam: np.ndarray, casters: list[np.ndarray])
         # Follow the light from each point down to the plane y = h.
         t = (h - pts[:, 1]) / (-sun_cam[1])
         ground = pts[:, [0, 2]] - t[:, None] * sun_cam[[0, 2]]
-        hull = convex_hull(np.concatenate([ground, pts[pts[:, 1] > h - 0.3][:, [0, 2]]]))
-        if len(hull) < 3:
-            continue
-        if hull[:, 1].max() < NEAR:
+        base = pts[pts[:, 1] > h - 0.3][:, [0, 2]]
+        hull = cv2.convexHull(np.concatenate([ground, base]).astype(np.float32)).reshape(-1, 2)
+        if len(hull) < 3 or hull[:, 1].max() < NEAR:
             continue
         if hull[:, 1].min() < NEAR:
-            hull = _clip_ground_polygon(hull)
+            hull = _clip_ground_polygon(hull.astype(np.float64))
             if len(hull) < 3:
                 continue
         uv = np.column_stack([camera.fx * hull[:, 0] / hull[:, 1] + camera.cx,
                               camera.fy * h / hull[:, 1] + camera.cy])
-        fill_convex(mask, uv)
-    return mask
+        cv2.fillConvexPoly(mask, np.round(uv * 16).astype(np.int32), 1, cv2.LINE_8, 4)
+    return mask.view(bool)
 
 
 def _clip_ground_polygon(poly: np.ndarray) -> np.ndarray:
@@ -153,37 +159,38 @@ def _textures(camera: Camera, raster: Raster, colour: np.ndarray) -> None:
             block[c][window] = (tint * bright).astype(np.float32)
 
 
-def _tone_curve(look: Look) -> np.ndarray:
-    """(4096,) uint8 lookup from linear light (0..1 in 4096 steps) to 8-bit pixel values."""
-    x = np.linspace(0.0, 1.0, 4096)
-    y = np.sqrt(x) * 255 * look.contrast + 127.5 * (1 - look.contrast)  # gamma 1/2 ~ sRGB
-    return np.clip(y + 0.5, 0, 255).astype(np.uint8)
-
-
 def _sensor(image: np.ndarray, look: Look, rng: np.random.Generator) -> np.ndarray:
     """Exposure, white balance, noise, gamma/contrast and lens blur: (3, H, W) -> uint8 HWC.
 
     Noise is added in linear light before the tone curve, so it shows most in the shadows,
-    as on a real sensor; the tone curve is a lookup table, the blur a sub-pixel PIL box blur.
+    as on a real sensor. Each step is one OpenCV pass over a plane (no numpy temporaries);
+    the blur is the sub-pixel box blur ``[r, 1, r] / (1 + 2r)`` in both directions.
     """
-    from PIL import Image, ImageFilter
+    import cv2
 
     H, W = image.shape[1:]
     off = int(rng.integers(H))
-    noise = _sensor_noise(H, W)[off:off + H] * np.float32(look.noise_sigma / 255 * 4095 * 0.35)
-    lut = _tone_curve(look)
-    idx = np.empty((H, W), np.float32)
+    noise = _sensor_noise(H, W)[off:off + H]
+    noise_scale = look.noise_sigma / 255 * 0.35
+    # Tone curve y = a sqrt(x) + b (gamma 1/2 ~ sRGB, then contrast about mid-grey). Clipping
+    # x below at the level where y reaches 0 keeps y >= 0, so the saturating conversion to
+    # uint8 clips both ends as a lookup table would.
+    a = 255 * look.contrast
+    b = 127.5 * (1 - look.contrast)
+    black = (b / a) ** 2 if b < 0 else 0.0
     planes = []
     for c in range(3):
-        np.multiply(image[c], np.float32(look.exposure * look.white_balance[c] * 4095), out=idx)
-        idx += noise
-        np.clip(idx, 0, 4095, out=idx)
-        planes.append(Image.fromarray(lut.take(idx.astype(np.int32))))
-    # PIL interleaves the planes into RGB in C, cheaper than strided numpy writes.
-    out = Image.merge("RGB", planes)
+        lin = cv2.addWeighted(image[c], look.exposure * float(look.white_balance[c]), noise,
+                              noise_scale, 0.0)
+        cv2.max(lin, black, dst=lin)
+        cv2.min(lin, 1.0, dst=lin)
+        cv2.sqrt(lin, dst=lin)
+        planes.append(cv2.convertScaleAbs(lin, alpha=a, beta=b))
+    out = cv2.merge(planes)
     if look.blur > 0:
-        out = out.filter(ImageFilter.BoxBlur(look.blur))
-    return np.asarray(out)
+        k = np.array([look.blur, 1.0, look.blur], np.float32) / np.float32(1 + 2 * look.blur)
+        out = cv2.sepFilter2D(out, -1, k, k, borderType=cv2.BORDER_REPLICATE)
+    return out
 
 
 def render_frame(camera: Camera, pose: CameraPose, road: Road, s_cam: float, look: Look,
@@ -197,29 +204,32 @@ def render_frame(camera: Camera, pose: CameraPose, road: Road, s_cam: float, loo
     if not image:
         return Frame(None, rasterize(camera, layers, _shader(look, sun_cam)))
     background, depth_row = ground_and_sky(camera, pose, road, s_cam, look, crosswalks)
-    ground_rows = np.isfinite(depth_row)
-    lit = look.ambient + look.sun * max(0.0, -float(sun_cam[1]))
+    sun_height = max(0.0, -float(sun_cam[1]))
+    lit = look.ambient + look.sun * sun_height
+    in_shadow = look.ambient + look.sun * sun_height * (1 - look.shadow_strength)
     shadow = _shadow_mask(camera, sun_cam, casters)
-    in_shadow = look.ambient + look.sun * max(0.0, -float(sun_cam[1])) * (
-        1 - look.shadow_strength)
     # Ground depth falls with the row, so the ground is one band of rows: slices, not masks.
-    ground = np.flatnonzero(ground_rows)
+    ground = np.flatnonzero(np.isfinite(depth_row))
     g = slice(int(ground[0]), int(ground[-1]) + 1) if len(ground) else slice(0, 0)
-    fog_row = _fog(look, depth_row[g])[:, None]
-    haze = np.asarray(look.haze, np.float32)[:, None, None]
-    band = background[:, g]  # lit in place: haze + fog * (colour * light - haze)
-    band *= np.where(shadow[g][None], np.asarray(in_shadow, np.float32)[:, None, None],
-                     np.asarray(lit, np.float32)[:, None, None])
-    band -= haze
-    band *= fog_row[None]
-    band += haze
+    fog_row = _fog(look, depth_row[g])
+    shaded = np.flatnonzero(shadow[g])
+    # Lit in place: haze + fog (colour light - haze) = colour (fog light) + haze (1 - fog),
+    # with the light of a shadowed pixel the lit one times in_shadow / lit.
+    for c in range(3):
+        plane = background[c, g]
+        plane *= (fog_row * np.float32(lit[c]))[:, None]
+        if len(shaded):
+            flat = plane.reshape(-1)
+            flat[shaded] *= np.float32(in_shadow[c] / lit[c])
+        plane += (np.float32(look.haze[c]) * (1 - fog_row))[:, None]
     raster = rasterize(camera, layers, _shader(look, sun_cam))
     colour = background
     if len(raster.face_colour):
-        # Gather face colours only where a face was drawn, one contiguous plane at a time.
-        drawn = raster.face >= 0
-        shown = raster.face[drawn]
+        # Face colours gathered only where a face was drawn, by flat index (much faster than
+        # a boolean mask), one contiguous plane at a time.
+        drawn = np.flatnonzero(raster.face >= 0)
+        shown = raster.face.reshape(-1)[drawn]
         for c, face_colour in enumerate(np.ascontiguousarray(raster.face_colour.T)):
-            colour[c][drawn] = face_colour.take(shown)
+            colour[c].reshape(-1)[drawn] = face_colour.take(shown)
     _textures(camera, raster, colour)
     return Frame(_sensor(colour, look, rng), raster)

@@ -78,10 +78,16 @@ def _part(shape: str, scale, offset, colour, kind: int = 0, second=None) -> Mesh
         normal = proto.normal
     else:
         normal = proto.normal / s
-        normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+        normal /= np.sqrt(np.einsum("ij,ij->i", normal, normal))[:, None]
     pal = np.array([colour, colour if second is None else second], np.float32)
     return Mesh(proto.vertices * s + np.asarray(offset, dtype=np.float64), proto.start,
-                proto.count, pal[proto.colour[:, 1].astype(np.int64)], proto.kind, normal)
+                proto.count, pal.take(_slots(shape, kind), axis=0), proto.kind, normal)
+
+
+@functools.cache
+def _slots(shape: str, kind: int = 0) -> np.ndarray:
+    """Which palette entry (0 or 1) each face of a unit prototype takes."""
+    return _unit(shape, kind).colour[:, 1].astype(np.int64)
 
 
 def building(road: Road, s: float, u: float, side: int, length: float,

@@ -20,7 +20,6 @@ import numpy as np
 from tqdm import tqdm
 
 from roadsight.core.errors import RoadsightError
-from roadsight.formats.kitti_object import write_image
 from roadsight.formats.kitti_tracking import (
     KittiTrackingRoot,
     SeqmapEntry,
@@ -32,6 +31,7 @@ from roadsight.synth.camera import Camera
 from roadsight.synth.labels import LabelledObject, frame_labels
 from roadsight.synth.layout import add_scenery, add_traffic, sample_road, sample_section
 from roadsight.synth.look import sample_look
+from roadsight.synth.png import write_png
 from roadsight.synth.road import CameraPose
 from roadsight.synth.scene import Agent, Scene
 
@@ -223,7 +223,7 @@ def _write_sequence(job: tuple[Path, int, int, int, Camera]) -> str:
     name = f"{sequence:04d}"
     rows = []
     for t, image, frame_rows in tracking_sequence(seed, sequence, frames, camera):
-        write_image(root.image_path(name, t), image)
+        write_png(root.image_path(name, t), image)
         rows += frame_rows
     write_tracking_labels(root.label_path(name), _renumber(_labels_from_rows(rows)))
     return name
