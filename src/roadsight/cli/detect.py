@@ -251,7 +251,11 @@ def export(model_path: str, fmt: str, out: str, opset: int, int8: bool, calib: s
     path = export_onnx(model, config, out, opset)
     click.echo(f"wrote {path} ({fmt}, opset {opset})")
     if int8:
-        frames = [read_any_image(p) for p in image_sources(calib)[:calib_frames]]
+        # Spread over the folder, not its first frames: one drive's first seconds are not
+        # representative of the ranges the rest needs.
+        sources = image_sources(calib)
+        frames = [read_any_image(p)
+                  for p in sources[::max(1, len(sources) // calib_frames)][:calib_frames]]
         target = Path(out).with_suffix(".int8.onnx")
         quantize_int8(path, target, frames, model.input_size)
         click.echo(f"wrote {target} (static INT8, {len(frames)} calibration frames)")
