@@ -44,3 +44,64 @@ def test_a_crashed_stage_is_not_marked_done_and_reruns(tmp_path):
     assert json.loads((tmp_path / "second" / "stage.json").read_text())["summary"] == {
         "value": 2}
     assert [o.cached for o in outcomes] == [True, False]
+
+
+def test_time_left_is_corrected_by_the_measured_stages_and_skips_cached_ones():
+    from roadsight.demo.runner import Eta
+
+    eta = Eta([10.0, 10.0, 10.0], [True, True, True])
+    assert eta.left() == 30.0 and eta.factor() == 1.0
+    eta.measured[0] = 20.0  # took twice its estimate: the rest is expected to, too
+    assert eta.factor() == 2.0
+    assert eta.left() == 40.0
+    assert eta.left(1, elapsed=5.0) == 15.0 + 20.0
+    assert eta.left(1, elapsed=50.0) == 20.0  # an overrunning stage adds nothing, not less
+    assert eta.done(elapsed=5.0) == 25.0
+    cached = Eta([10.0, 10.0, 10.0], [True, False, True])
+    assert cached.left() == 20.0
+    slow = Eta([1.0, 10.0], [True, True], {0: 1000.0})
+    assert slow.factor() == 4.0 and slow.left() == 40.0
+
+
+def test_clock():
+    from roadsight.demo.runner import clock
+
+    assert clock(0) == "0:00" and clock(75.4) == "1:15" and clock(3725) == "1:02:05"
+
+
+def test_live_line_shows_stage_elapsed_inner_bar_and_time_left():
+    import io
+    import time
+
+    from tqdm import tqdm
+
+    from roadsight.demo.runner import Eta, LiveDisplay
+
+    out = io.StringIO()
+    display = LiveDisplay(Eta([60.0, 120.0], [True, True]), 2, file=out, interval=0.01)
+    display.start(0, "first stage")
+    inner = tqdm(total=5, desc="inner work", file=io.StringIO())
+    inner.update(3)
+    deadline = time.monotonic() + 5
+    while "inner work 3/5" not in out.getvalue() and time.monotonic() < deadline:
+        time.sleep(0.01)  # the background thread redraws on its own
+    inner.close()
+    display.write("a log line")
+    display.close()
+    text = out.getvalue()
+    assert "[1/2] first stage · stage 0:00 · inner work 3/5" in text
+    assert "demo 3:00 left" in text or "demo 2:59 left" in text
+    assert "a log line" in text
+
+
+def test_live_display_on_a_run_and_plain_lines_otherwise(tmp_path, capsys):
+    run_stages(_stages([]), tmp_path / "live", live=True)
+    live = capsys.readouterr().err
+    assert "[2/2] second · stage" in live and "left" in live
+    lines = []
+    run_stages(_stages([]), tmp_path / "plain", echo=lines.append)
+    assert len(lines) == 4 and lines[0].startswith("[1/2] first stage (about 0:02 left")
+    assert "second: 0:00 (estimate 0:01" in lines[3]
+    run_stages(_stages([]), tmp_path / "plain", echo=lines.append)
+    assert lines[4:] == ["[1/2] first stage: done before, skipped",
+                         "[2/2] second: done before, skipped"]

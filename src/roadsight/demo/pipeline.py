@@ -8,7 +8,13 @@ from dataclasses import dataclass
 from pathlib import Path
 
 from roadsight.core.errors import RoadsightError
-from roadsight.demo import stages_detection, stages_detector, stages_drive, stages_tracking
+from roadsight.demo import (
+    stages_carracing,
+    stages_detection,
+    stages_detector,
+    stages_drive,
+    stages_tracking,
+)
 from roadsight.demo.report import write_report
 from roadsight.demo.runner import Stage, StageOutcome, run_stages
 
@@ -96,6 +102,10 @@ def build_stages(budget: Budget, out_dir: Path, seed: int, workers: int) -> list
               lambda f: stages_drive.lane_keeping(f, *best_steering(), list(budget.lane_seeds),
                                                   budget.lane_steps),
               estimate_s=len(budget.lane_seeds) * budget.lane_steps / 15),
+        Stage("carracing", "drive CarRacing-v3 in closed loop on held-out tracks",
+              lambda f: stages_carracing.closed_loop(f, seed,
+                                                     stages_carracing.BUDGETS[budget.name]),
+              estimate_s=stages_carracing.BUDGETS[budget.name].estimate_s),
     ]
 
 

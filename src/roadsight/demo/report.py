@@ -6,6 +6,7 @@ from pathlib import Path
 
 from roadsight import __version__
 from roadsight.demo.runner import StageOutcome
+from roadsight.demo.stages_carracing import report_section as _carracing
 from roadsight.report.html import Report, machine_description
 
 AP_HEADER = ["class", "AP|R40 Easy", "Mod", "Hard", "AP|R11 Easy", "Mod", "Hard"]
@@ -129,7 +130,7 @@ SECTIONS = {"synth-object": _synth_object, "simulated-detector": _simulated_dete
             "detector-train": _detector_train, "detector-eval": _detector_eval,
             "synth-steering": _synth_steering, "steering-table": _steering_table,
             "lane-keeping": _lane_keeping, "synth-tracking": _synth_tracking,
-            "tracking": _tracking}
+            "tracking": _tracking, "carracing": _carracing}
 
 
 def write_report(path: Path, outcomes: list[StageOutcome], budget: str, seed: int,

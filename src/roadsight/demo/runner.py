@@ -1,8 +1,14 @@
-"""Stages with cached outputs and a progress line that shows the time left.
+"""Stages with cached outputs and a live progress display that shows the time left.
 
 Each stage writes into its own folder under the demo run and finishes by writing
 ``stage.json`` (its summary and wall time). A stage whose ``stage.json`` exists is skipped on a
 rerun unless ``force`` is set, so an interrupted demo picks up where it stopped.
+
+On a terminal, one status line at the top (a tqdm bar over the whole demo in seconds of
+estimated work, redrawn once a second by a background thread) shows the stage, the time spent
+in it, the progress of the stage's own innermost tqdm bar, and the demo's time left; the
+stages' own bars nest below it (tqdm positions), and the start / end lines are written above
+it with ``tqdm.write``. Elsewhere (CI logs) the runner prints one line per stage start and end.
 """
 
 from __future__ import annotations
@@ -10,13 +16,18 @@ from __future__ import annotations
 import json
 import shutil
 import sys
+import threading
 import time
 from collections.abc import Callable
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import Any, TextIO
 
 from roadsight.core.atomic import atomic_write_text
+
+# The measured / estimated ratio corrects the estimates of the stages still to run; clamped,
+# because one stage that is far off (a cached dataset, a cold disk) says little of the rest.
+FACTOR_RANGE = (0.25, 4.0)
 
 
 @dataclass
@@ -39,35 +50,176 @@ class StageOutcome:
     folder: Path
 
 
+@dataclass
+class Eta:
+    """The demo's time left: the estimates of the stages to run, scaled by how long the stages
+    that ran in this invocation took compared with their estimates."""
+
+    estimates: list[float]
+    to_run: list[bool]  # False for stages that a cached ``stage.json`` will skip
+    measured: dict[int, float] = field(default_factory=dict)  # index -> seconds
+
+    def factor(self) -> float:
+        estimated = sum(self.estimates[i] for i in self.measured)
+        if not self.measured or estimated <= 0:
+            return 1.0
+        low, high = FACTOR_RANGE
+        return min(max(sum(self.measured.values()) / estimated, low), high)
+
+    def left(self, current: int | None = None, elapsed: float = 0.0) -> float:
+        """Seconds left, with stage ``current`` (0-based) running for ``elapsed`` seconds."""
+        factor = self.factor()
+        start = 0 if current is None else current + 1
+        rest = sum(self.estimates[i] for i in range(start, len(self.estimates))
+                   if self.to_run[i] and i not in self.measured)
+        now = 0.0 if current is None else max(self.estimates[current] * factor - elapsed, 0.0)
+        return now + rest * factor
+
+    def done(self, elapsed: float = 0.0) -> float:
+        """Seconds of work done: the stages measured so far plus the running one."""
+        return sum(self.measured.values()) + elapsed
+
+
+def clock(seconds: float) -> str:
+    """``M:SS``, or ``H:MM:SS`` past an hour."""
+    seconds = round(seconds)
+    hours, rest = divmod(seconds, 3600)
+    return (f"{hours}:{rest // 60:02d}:{rest % 60:02d}" if hours
+            else f"{rest // 60}:{rest % 60:02d}")
+
+
+def inner_progress(own) -> str:
+    """``desc n/total`` of the outermost tqdm bar that is not ``own`` (the stage's own bar)."""
+    from tqdm import tqdm
+
+    try:
+        bars = [b for b in list(tqdm._instances) if b is not own and not b.disable]
+    except RuntimeError:  # the set changed while copying: try again on the next redraw
+        return ""
+    bars = sorted(bars, key=lambda b: abs(getattr(b, "pos", 0)))
+    if not bars:
+        return ""
+    bar = bars[0]
+    done = f"{bar.n}/{bar.total}" if bar.total else f"{bar.n}"
+    return f"{bar.desc.rstrip(': ')} {done}".strip()
+
+
+class LiveDisplay:
+    """The terminal status line, redrawn by a daemon thread every ``interval`` seconds."""
+
+    def __init__(self, eta: Eta, n_stages: int, file: TextIO | None = None,
+                 interval: float = 1.0) -> None:
+        from tqdm import tqdm
+
+        self.eta, self.n_stages, self.interval = eta, n_stages, interval
+        self.file = file or sys.stderr
+        self.bar = tqdm(total=max(round(eta.left()), 1), position=0, file=self.file,
+                        bar_format="{desc} |{bar:12}| {percentage:3.0f}%", leave=True,
+                        dynamic_ncols=True, unit="s")
+        self._lock = threading.Lock()
+        self._stage: tuple[int, str, float] | None = None  # index, title, start
+        self._stop = threading.Event()
+        self._thread = threading.Thread(target=self._loop, name="demo-progress", daemon=True)
+        self._thread.start()
+
+    def write(self, text: str) -> None:
+        """A log line above the status line."""
+        self.bar.write(text, file=self.file)
+
+    def start(self, index: int, title: str) -> None:
+        with self._lock:
+            self._stage = (index, title, time.perf_counter())
+        self.redraw()
+
+    def finish(self) -> None:
+        with self._lock:
+            self._stage = None
+        self.redraw()
+
+    def redraw(self) -> None:
+        with self._lock:
+            stage = self._stage
+        if stage is None:
+            left, done = self.eta.left(), self.eta.done()
+            text = f"demo: {len(self.eta.measured)} stages run"
+        else:
+            index, title, started = stage
+            elapsed = time.perf_counter() - started
+            left, done = self.eta.left(index, elapsed), self.eta.done(elapsed)
+            inner = inner_progress(self.bar)
+            text = (f"[{index + 1}/{self.n_stages}] {title} · stage {clock(elapsed)}"
+                    + (f" · {inner}" if inner else ""))
+        self.bar.total = max(round(done + left), 1)
+        self.bar.n = min(round(done), self.bar.total)
+        self.bar.set_description_str(f"{text} · demo {clock(left)} left", refresh=False)
+        with self.bar.get_lock():
+            # Erase the whole line first: a closing stage bar (leave=True) is drawn over this
+            # line, and tqdm pads only to the length of its own last line.
+            self.file.write("\r\x1b[K")
+            self.bar.refresh()
+
+    def _loop(self) -> None:
+        while not self._stop.wait(self.interval):
+            self.redraw()
+
+    def close(self) -> None:
+        self._stop.set()
+        self._thread.join()
+        self.redraw()
+        self.bar.close()
+
+
 def run_stages(stages: list[Stage], out_dir: Path, force: bool = False,
-               echo: Callable[[str], None] | None = None) -> list[StageOutcome]:
-    """Run ``stages`` in order, skipping those already done; returns their outcomes."""
+               echo: Callable[[str], None] | None = None,
+               live: bool | None = None) -> list[StageOutcome]:
+    """Run ``stages`` in order, skipping those already done; returns their outcomes.
+
+    ``live`` (default: stderr is a terminal and no ``echo`` was given) shows the status line;
+    otherwise ``echo`` (default: print to stderr) gets one line per stage start and end.
+    """
+    if live is None:
+        live = echo is None and sys.stderr.isatty()
+    markers = [out_dir / stage.name / "stage.json" for stage in stages]
+    eta = Eta([s.estimate_s for s in stages], [force or not m.exists() for m in markers])
+    display = LiveDisplay(eta, len(stages)) if live else None
+    if display is not None:
+        echo = display.write
     echo = echo or (lambda text: print(text, file=sys.stderr, flush=True))
+    try:
+        return _run(stages, out_dir, markers, eta, echo, display)
+    finally:
+        if display is not None:
+            display.close()
+
+
+def _run(stages: list[Stage], out_dir: Path, markers: list[Path], eta: Eta,
+         echo: Callable[[str], None], display: LiveDisplay | None) -> list[StageOutcome]:
     outcomes = []
     started = time.perf_counter()
-    remaining = sum(stage.estimate_s for stage in stages)
-    for index, stage in enumerate(stages, 1):
-        folder = out_dir / stage.name
-        marker = folder / "stage.json"
-        eta = time.strftime("%M:%S", time.gmtime(remaining))
-        if marker.exists() and not force:
+    for index, (stage, marker) in enumerate(zip(stages, markers, strict=True)):
+        folder = marker.parent
+        head = f"[{index + 1}/{len(stages)}] {stage.title}"
+        if not eta.to_run[index]:
             saved = json.loads(marker.read_text(encoding="utf-8"))
-            echo(f"[{index}/{len(stages)}] {stage.title}: done before, skipped")
+            echo(f"{head}: done before, skipped")
             outcomes.append(StageOutcome(stage.name, stage.title, saved["seconds"], True,
                                          saved["summary"], folder))
-            remaining -= stage.estimate_s
             continue
-        echo(f"[{index}/{len(stages)}] {stage.title} (about {eta} left in the demo)")
+        echo(f"{head} (about {clock(eta.left())} left in the demo)")
         if folder.exists():
             shutil.rmtree(folder)  # a half-done stage from an interrupted run
         folder.mkdir(parents=True)
+        if display is not None:
+            display.start(index, stage.title)
         t0 = time.perf_counter()
         summary = stage.run(folder)
         seconds = time.perf_counter() - t0
         atomic_write_text(marker, json.dumps({"seconds": seconds, "summary": summary},
                                              indent=1))
+        eta.measured[index] = seconds
+        if display is not None:
+            display.finish()
         outcomes.append(StageOutcome(stage.name, stage.title, seconds, False, summary, folder))
-        remaining -= stage.estimate_s
-        echo(f"      {stage.title}: {seconds:.1f} s "
-             f"(demo so far {time.perf_counter() - started:.0f} s)")
+        echo(f"      {stage.title}: {clock(seconds)} (estimate {clock(stage.estimate_s)}; "
+             f"demo so far {clock(time.perf_counter() - started)})")
     return outcomes

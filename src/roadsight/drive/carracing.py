@@ -73,25 +73,40 @@ def cross_track_error(points: np.ndarray, position: np.ndarray) -> tuple[float, 
 
 @dataclass
 class PurePursuitExpert:
-    """Steer towards the centre-line point ``lookahead`` ahead; slow down for curves."""
+    """Geometric pure pursuit towards a centre-line point that moves further ahead with speed;
+    slows down where the track further ahead bends away.
 
-    lookahead: int = 6
-    gain: float = 2.5
-    speed: float = 75.0  # target speed on straights (Box2D units / s)
-    curve_speed: float = 45.0  # target speed in sharp curves
+    The command is the front-wheel angle pure pursuit asks for, ``atan(2 L sin(a) / d)``
+    (CarRacing's steer is the wheels' target angle in radians; the joint stops at +-0.4).
+    A plain ``gain * a`` on the heading error saturated at +-1 half of the time: a jittery
+    expert (step-to-step steering std 0.125, 897.8 +- 2.6 return on seeds 1000-1004). This one
+    returns 916.2 +- 2.7 there (smoothness 0.030). Its gain of 3 on the geometric angle drives
+    as well as 1.5 (915.0) but gives labels of a useful size: a model trained with MSE shrinks
+    its steering towards 0, and with gain 1.5 (labels mostly inside the joint's +-0.4) the same
+    base CNN under-steered and returned 217 +- 213 on those seeds, with gain 3 530 +- 223.
+    """
+
+    lookahead: int = 4  # centre-line points ahead at standstill (points are ~3.5 units apart)
+    lookahead_per_speed: float = 0.05  # extra points per unit of speed
+    gain: float = 3.0  # on the geometric wheel angle (see above)
+    wheelbase: float = 3.24  # front to rear axle (car_dynamics WHEELPOS, 162 x SIZE 0.02)
+    speed: float = 85.0  # target speed on straights (Box2D units / s)
+    curve_speed: float = 50.0  # target speed in sharp curves
+    curve_points: int = 18  # how far ahead the curve that sets the speed is looked for
 
     def action(self, env) -> np.ndarray:
         points = centre_line(env)
         position, angle, speed = car_pose(env)
         _, i = cross_track_error(points, position)
-        target = points[(i + self.lookahead) % len(points)]
+        ahead = round(self.lookahead + self.lookahead_per_speed * speed)
         forward = np.array([-math.sin(angle), math.cos(angle)])
         right = np.array([math.cos(angle), math.sin(angle)])
-        d = target - position
-        heading_error = math.atan2(float(d @ right), float(d @ forward))
-        steer = float(np.clip(self.gain * heading_error, -1.0, 1.0))
-        # Slow down when the track three look-aheads away bends away from the heading.
-        far = points[(i + 3 * self.lookahead) % len(points)] - position
+        d = points[(i + ahead) % len(points)] - position
+        alpha = math.atan2(float(d @ right), float(d @ forward))
+        distance = max(float(np.linalg.norm(d)), 1e-3)
+        wheel_angle = math.atan2(2 * self.wheelbase * math.sin(alpha), distance)
+        steer = float(np.clip(self.gain * wheel_angle, -1.0, 1.0))
+        far = points[(i + self.curve_points) % len(points)] - position
         curve = abs(math.atan2(float(far @ right), float(far @ forward)))
         wanted = self.speed - (self.speed - self.curve_speed) * min(curve / 0.6, 1.0)
         gas = float(np.clip(0.1 * (wanted - speed), 0.0, 1.0))
@@ -261,13 +276,14 @@ def collect(out_dir: str | Path, seeds: list[int], steps: int = 1000,
     return stats
 
 
-def save_gif(path: str | Path, frames: list[np.ndarray], fps: int = 25) -> None:
-    """An episode as an animated GIF (no video codec needed)."""
+def save_gif(path: str | Path, frames: list[np.ndarray], fps: int = 25, scale: int = 1) -> None:
+    """An episode as an animated GIF (no video codec needed; a report embeds it as is),
+    each frame enlarged ``scale`` times (96x96 observations are tiny on a page)."""
     from PIL import Image
 
     if not frames:
         return
-    images = [Image.fromarray(f) for f in frames]
+    images = [Image.fromarray(np.repeat(np.repeat(f, scale, 0), scale, 1)) for f in frames]
     buffer = io.BytesIO()
     images[0].save(buffer, format="GIF", save_all=True, append_images=images[1:],
                    duration=int(1000 / fps), loop=0)
