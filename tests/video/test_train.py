@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 from pathlib import Path
 
 import torch
@@ -13,9 +14,10 @@ from roadsight.datasets.clips import ClipBatches, TrackingClips
 from roadsight.datasets.transforms import AugmentConfig
 from roadsight.formats.kitti_tracking import read_tracking_results
 from roadsight.video.cache import CachedClipBatches, CandidateCache
+from roadsight.video.config import VideoConfig
 from roadsight.video.loss import SlotLoss
 from roadsight.video.model import TemporalDetector, VideoModelConfig
-from roadsight.video.train import clip_loss, load_frozen_detector
+from roadsight.video.train import clip_loss, load_frozen_detector, lr_factor
 
 
 def test_clips_share_one_augmentation_and_are_pure_in_the_step(tiny_tracking: Path) -> None:
@@ -133,3 +135,15 @@ def test_table_marks_a_class_a_model_never_detected() -> None:
     lines = text.splitlines()
     assert "Pedestrian" in lines[0]
     assert lines[3].split() == ["D", "60.00", "60.00", "60.00", "-", "-", "-", "60.00", "9.0"]
+
+
+def test_cosine_schedule_decays_from_the_base_lr_to_zero_at_the_last_step() -> None:
+    config = VideoConfig()
+    config = dataclasses.replace(config, loop=dataclasses.replace(config.loop, steps=100))
+    factor = lr_factor(config)
+    assert factor(0) == 1.0
+    assert abs(factor(50) - 0.5) < 1e-9
+    assert factor(100) == 0.0 and factor(150) == 0.0
+    constant = dataclasses.replace(config, optim=dataclasses.replace(config.optim,
+                                                                     schedule="constant"))
+    assert lr_factor(constant)(100) == 1.0

@@ -14,6 +14,7 @@ from roadsight.demo import (
     stages_detector,
     stages_drive,
     stages_tracking,
+    stages_video,
 )
 from roadsight.demo.report import write_report
 from roadsight.demo.runner import Stage, StageOutcome, run_stages
@@ -40,7 +41,7 @@ class Budget:
 BUDGETS = {
     "small": Budget("small", object_frames=300, object_size=(624, 188),
                     detector_preset="synth-cpu-10m", detector_steps=0, detector_estimate_s=600,
-                    tracking_sequences=4, tracking_frames=60,
+                    tracking_sequences=8, tracking_frames=80,
                     steering_frames=1500, steering_steps=1000,
                     lane_seeds=(1000, 1001, 1002, 1003, 1004), lane_steps=200),
     "full": Budget("full", object_frames=7481, object_size=None,
@@ -91,6 +92,11 @@ def build_stages(budget: Budget, out_dir: Path, seed: int, workers: int) -> list
                   f, out_dir / "synth-tracking" / "kitti" / "training", best_checkpoint(),
                   seed),
               estimate_s=120),
+        Stage("video-lstm", "train the F&D temporal detector and compare it with Base",
+              lambda f: stages_video.train_and_compare(
+                  f, out_dir / "synth-tracking" / "kitti" / "training", best_checkpoint(),
+                  seed),
+              estimate_s=300),
         Stage("synth-steering", "record a synthetic drive as a Udacity log",
               lambda f: stages_drive.synth_steering(f, budget.steering_frames, seed, workers),
               estimate_s=budget.steering_frames / 15),

@@ -5,6 +5,7 @@ from __future__ import annotations
 from pathlib import Path
 
 from roadsight import __version__
+from roadsight.demo import stages_video
 from roadsight.demo.runner import StageOutcome
 from roadsight.demo.stages_carracing import report_section as _carracing
 from roadsight.report.html import Report, machine_description
@@ -115,9 +116,7 @@ def _tracking(report: Report, outcome: StageOutcome) -> None:
                 f"{summary['sequences']}; {summary['note']}.")
     report.table(AP_HEADER, summary["ap_rows"], caption="Base row, AP in percent")
     report.text("Source document, Table 4.1 (VGG16, real KITTI): Base 85.6, D 86.7, F 88.5, "
-                "F&D 89.3 mAP. The LSTM variants (roadsight video train) are not trained in the "
-                "small demo: caching the frozen detector's candidates alone exceeds its CPU "
-                "budget.", note=True)
+                "F&D 89.3 mAP. The LSTM variants are compared in the next section.", note=True)
     report.heading("Multi-object tracking: SORT vs ours (TrackEval, KITTI 2D)")
     report.table(["detections", "tracker", "class", "HOTA", "DetA", "AssA", "MOTA", "IDSW",
                   "IDF1"], summary["tracking_rows"])
@@ -130,7 +129,8 @@ SECTIONS = {"synth-object": _synth_object, "simulated-detector": _simulated_dete
             "detector-train": _detector_train, "detector-eval": _detector_eval,
             "synth-steering": _synth_steering, "steering-table": _steering_table,
             "lane-keeping": _lane_keeping, "synth-tracking": _synth_tracking,
-            "tracking": _tracking, "carracing": _carracing}
+            "tracking": _tracking, "video-lstm": stages_video.report_section,
+            "carracing": _carracing}
 
 
 def write_report(path: Path, outcomes: list[StageOutcome], budget: str, seed: int,

@@ -1,7 +1,8 @@
 """Temporal-detector training configuration (phase 3 of the document: detector frozen).
 
-Defaults: clips of 8 frames (LSTM-SSD unrolls 4-10), Adam at 1e-3 on the temporal part only,
-batch 2 clips, train / validation sequences named by seqmap split files
+Defaults: clips of 8 frames (LSTM-SSD unrolls 4-10), Adam at 3e-4 with a cosine decay on the
+temporal part only, batch 4 clips, 600 steps (a few CPU minutes with cached candidates),
+train / validation sequences named by seqmap split files
 (``ROOT/evaluate_tracking.seqmap.<split>``, with TrackEval's split names training_minus_val
 and val, which the synthetic world writes). Presets in ``configs/video/*.yaml`` only state
 what differs (the variant).
@@ -11,6 +12,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Literal
 
 from roadsight.core.config import load_config
 from roadsight.core.errors import ConfigError
@@ -36,11 +38,19 @@ class VideoDataConfig:
 
 @dataclass
 class VideoOptimConfig:
-    """Adam on the temporal parameters; the detector is frozen."""
+    """Adam on the temporal parameters (the detector is frozen), lr decayed by a cosine.
 
-    lr: float = 1e-3
+    Measured on the synthetic tracking world (6 training sequences): at a constant 1e-3 with
+    batches of 2 clips the val mAP swung by ±3 from one evaluation to the next and the F
+    variants, which read 768-channel features, overfit the few training sequences within
+    a thousand steps. 3e-4, 4 clips a batch and a cosine to 0 at the last step give a final
+    model that is stable (the last checkpoint is the one to use, no pick of the best on val).
+    """
+
+    lr: float = 3e-4
     weight_decay: float = 0.0
-    batch_size: int = 2
+    batch_size: int = 4
+    schedule: Literal["constant", "cosine"] = "cosine"
 
 
 @dataclass
@@ -52,7 +62,7 @@ class VideoConfig:
     data: VideoDataConfig = field(default_factory=VideoDataConfig)
     optim: VideoOptimConfig = field(default_factory=VideoOptimConfig)
     loop: LoopConfig = field(default_factory=lambda: LoopConfig(
-        steps=3000, log_every=10, checkpoint_every=500, eval_every=1000, grad_clip=10.0))
+        steps=600, log_every=10, checkpoint_every=100, eval_every=0, grad_clip=10.0))
     seed: int = 0
 
 

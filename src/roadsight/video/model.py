@@ -38,7 +38,13 @@ MODEL_VARIANTS = ("base", *VARIANTS, "convlstm")
 
 @dataclass
 class VideoModelConfig:
-    """The temporal part; the detector's own config is stored beside it."""
+    """The temporal part; the detector's own config is stored beside it.
+
+    ``top_k`` slots: SqueezeDet's 64 pre-NMS boxes. Measured on the synthetic val sequences
+    with the demo's detector, the untrained (identity) refiner at 64 slots scores Base's mAP
+    within 0.01 (22.50 vs 22.51): the slots do not cut the detector's recall, and 4x more
+    slots would make every step 4x dearer for nothing.
+    """
 
     variant: str = "FD"
     top_k: int = 64

@@ -6,7 +6,10 @@ LSTM input is, by variant (the document's names):
 - **D**: the candidate itself — its box (normalised by the image size) and class scores;
 - **F**: visual features — the global average-pooled feature of the tap (the document's
   "visual feature vector", the same for every slot) and the slot's own RoI feature
-  (``torchvision.ops.roi_align`` on the tap, ``roi_size``² cells);
+  (``torchvision.ops.roi_align``, ``roi_size``² cells, on the tap first reduced by a 1×1
+  conv to ``feature_dim`` channels: aligning 64 RoIs on all 768 channels of SqueezeNet's
+  fire11 and projecting 768·9 values per slot made an F step 3× slower on a CPU and gave the
+  LSTM more weights than six training sequences can constrain);
 - **FD**: both, concatenated.
 
 The cell is the standard LSTM of eq. 4.1-4.6 (``nn.LSTMCell``: input, forget and output
@@ -123,8 +126,10 @@ class SlotLSTM(nn.Module):
             inputs += 4 + num_classes
         if self.uses_features:
             self.global_proj = nn.Sequential(nn.Linear(feature_channels, feature_dim), nn.ReLU())
+            self.roi_reduce = nn.Sequential(nn.Conv2d(feature_channels, feature_dim, 1),
+                                            nn.ReLU())
             self.roi_proj = nn.Sequential(
-                nn.Linear(feature_channels * roi_size * roi_size, feature_dim), nn.ReLU())
+                nn.Linear(feature_dim * roi_size * roi_size, feature_dim), nn.ReLU())
             inputs += 2 * feature_dim
         self.cell = nn.LSTMCell(inputs, hidden)
         self.score_head = nn.Linear(hidden, num_classes)
@@ -148,8 +153,9 @@ class SlotLSTM(nn.Module):
         if self.uses_features:
             pooled = frame.features.mean(dim=(2, 3))                          # (B, Cf)
             parts.append(self.global_proj(pooled)[:, None].expand(b, k, -1))
-            rois = roi_align(frame.features, list(frame.boxes.unbind(0)), self.roi_size,
-                             spatial_scale=1.0 / frame.stride, aligned=True)  # (B*K, Cf, r, r)
+            reduced = self.roi_reduce(frame.features)                         # (B, Fd, h, w)
+            rois = roi_align(reduced, list(frame.boxes.unbind(0)), self.roi_size,
+                             spatial_scale=1.0 / frame.stride, aligned=True)  # (B*K, Fd, r, r)
             parts.append(self.roi_proj(rois.flatten(1)).view(b, k, -1))
         return torch.cat(parts, dim=-1)
 

@@ -12,6 +12,7 @@ checkpoints, exact resume and logs.
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import replace
 from pathlib import Path
 from typing import Any
@@ -41,6 +42,17 @@ def split_sequences(root: str | Path, split: str) -> dict[str, int]:
                              "NNNNNN' per sequence; the synthetic world writes "
                              "training_minus_val and val)")
     return {e.name: e.n_frames for e in read_seqmap(path)}
+
+
+def lr_factor(config: VideoConfig):
+    """Multiplier of ``optim.lr`` after a step: 1, or a cosine reaching 0 at ``loop.steps``."""
+    total = max(1, config.loop.steps)
+
+    def factor(step: int) -> float:
+        if config.optim.schedule == "cosine":
+            return 0.5 * (1 + math.cos(math.pi * min(1.0, step / total)))
+        return 1.0
+    return factor
 
 
 def load_frozen_detector(path: str | Path) -> tuple[Any, dict[str, Any]]:
@@ -112,6 +124,7 @@ def train(config: VideoConfig, detector_path: str | Path, data: str | Path,
     trainable = [p for p in model.parameters() if p.requires_grad]
     optimizer = torch.optim.Adam(trainable, lr=config.optim.lr,
                                  weight_decay=config.optim.weight_decay)
+    scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lr_factor(config))
     full = {**config_to_dict(replace(config)), "detector": detector_config,
             "detector_checkpoint": str(detector_path)}
 
@@ -119,6 +132,7 @@ def train(config: VideoConfig, detector_path: str | Path, data: str | Path,
         return evaluate_temporal(net, data, list(val_seqs), device, val_seqs)
 
     result = fit(task="video", run_dir=run_dir, model=model, optimizer=optimizer,
+                 scheduler=scheduler,
                  config=full, loop=config.loop, batch_at=batches,
                  loss_at=lambda net, batch: clip_loss(net, batch, config.loss, device),
                  evaluate=evaluate, best_key="map_r40", resume=resume, device=device,
