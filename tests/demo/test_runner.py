@@ -47,19 +47,23 @@ def test_a_crashed_stage_is_not_marked_done_and_reruns(tmp_path):
 
 
 def test_time_left_is_corrected_by_the_measured_stages_and_skips_cached_ones():
+    from roadsight.demo.runner import FACTOR_PRIOR_S as prior
     from roadsight.demo.runner import Eta
 
-    eta = Eta([10.0, 10.0, 10.0], [True, True, True])
-    assert eta.left() == 30.0 and eta.factor() == 1.0
-    eta.measured[0] = 20.0  # took twice its estimate: the rest is expected to, too
-    assert eta.factor() == 2.0
-    assert eta.left() == 40.0
-    assert eta.left(1, elapsed=5.0) == 15.0 + 20.0
-    assert eta.left(1, elapsed=50.0) == 20.0  # an overrunning stage adds nothing, not less
-    assert eta.done(elapsed=5.0) == 25.0
+    eta = Eta([100.0, 100.0, 100.0], [True, True, True])
+    assert eta.left() == 300.0 and eta.factor() == 1.0
+    eta.measured[0] = 200.0  # took twice its estimate: the rest is expected to take longer
+    factor = (200.0 + prior) / (100.0 + prior)
+    assert eta.factor() == pytest.approx(factor) and 1.0 < factor < 2.0
+    assert eta.left() == pytest.approx(200.0 * factor)
+    assert eta.left(1, elapsed=5.0) == pytest.approx(2 * 100.0 * factor - 5.0)
+    assert eta.left(1, elapsed=500.0) == pytest.approx(100.0 * factor)  # overrun adds nothing
+    assert eta.done(elapsed=5.0) == 205.0
     cached = Eta([10.0, 10.0, 10.0], [True, False, True])
     assert cached.left() == 20.0
-    slow = Eta([1.0, 10.0], [True, True], {0: 1000.0})
+    quick = Eta([60.0, 600.0], [True, True], {0: 8.0})  # seconds of synthesis, then training
+    assert quick.factor() > 0.6  # a short stage alone does not shrink the training's estimate
+    slow = Eta([1.0, 10.0], [True, True], {0: 10000.0})
     assert slow.factor() == 4.0 and slow.left() == 40.0
 
 

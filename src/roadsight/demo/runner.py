@@ -28,6 +28,10 @@ from roadsight.core.atomic import atomic_write_text
 # The measured / estimated ratio corrects the estimates of the stages still to run; clamped,
 # because one stage that is far off (a cached dataset, a cold disk) says little of the rest.
 FACTOR_RANGE = (0.25, 4.0)
+# Both sides of that ratio start with this many seconds "as estimated", so the first short
+# stages (seconds of synthesis) cannot scale a ten-minute training: the correction grows with
+# the share of the demo's work actually measured.
+FACTOR_PRIOR_S = 120.0
 
 
 @dataclass
@@ -60,11 +64,10 @@ class Eta:
     measured: dict[int, float] = field(default_factory=dict)  # index -> seconds
 
     def factor(self) -> float:
-        estimated = sum(self.estimates[i] for i in self.measured)
-        if not self.measured or estimated <= 0:
-            return 1.0
+        estimated = sum(self.estimates[i] for i in self.measured) + FACTOR_PRIOR_S
+        measured = sum(self.measured.values()) + FACTOR_PRIOR_S
         low, high = FACTOR_RANGE
-        return min(max(sum(self.measured.values()) / estimated, low), high)
+        return min(max(measured / estimated, low), high)
 
     def left(self, current: int | None = None, elapsed: float = 0.0) -> float:
         """Seconds left, with stage ``current`` (0-based) running for ``elapsed`` seconds."""
