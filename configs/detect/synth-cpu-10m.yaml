@@ -8,6 +8,9 @@
 #   0.1 / 0.1 (164 false positives, 42 of 44 missed); Cyclist never detected (36 training
 #   boxes). A step takes ~0.75 s on an otherwise idle machine (7.5 min of training); the
 #   demo's stage took 635 s while another training shared the cores for its first 3 minutes.
+#   The run is far from converged and its result varies a lot: after the renderer's speed-up
+#   (same labels, pixels within 0.23 grey levels on average) seed 0 gave Car Moderate 41.2
+#   (510 s on idle cores), and seed 1 on that data 27.4.
 #   Same recipe, 200 steps: Car Moderate 31.1. Before (synth-cpu-15m: SGD, anchors off
 #   their cells' receptive fields, 200 steps): 0.80.
 # Departures from the document's recipe, and why:
