@@ -26,6 +26,7 @@ from torch import Tensor
 from roadsight.core.errors import RoadsightError
 from roadsight.core.seeding import step_rng
 from roadsight.datasets.detection import targets_from_labels
+from roadsight.datasets.epochs import epoch_indices
 from roadsight.datasets.transforms import AugmentConfig, DetectionSample, augment
 from roadsight.formats.kitti_object import ObjectLabels, read_image
 from roadsight.formats.kitti_tracking import KittiTrackingRoot, object_frames
@@ -106,13 +107,7 @@ class ClipBatches:
         self.augment_config = augment_config
 
     def indices(self, step: int) -> list[int]:
-        n = len(self.clips)
-        out = []
-        for position in range((step - 1) * self.batch_size, step * self.batch_size):
-            epoch, offset = divmod(position, n)
-            order = np.random.default_rng([self.seed, epoch, 2]).permutation(n)
-            out.append(int(order[offset]))
-        return out
+        return epoch_indices(len(self.clips), self.batch_size, self.seed, step, stream=2)
 
     def __call__(self, step: int) -> tuple[Tensor, list[list[dict[str, Tensor]]]]:
         rng = step_rng(self.seed, step)

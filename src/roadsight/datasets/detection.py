@@ -20,6 +20,7 @@ from torch import Tensor
 
 from roadsight.core.errors import RoadsightError
 from roadsight.core.seeding import step_rng
+from roadsight.datasets.epochs import epoch_indices
 from roadsight.datasets.transforms import AugmentConfig, DetectionSample, augment
 from roadsight.formats.kitti_object import KittiObjectRoot, ObjectLabels, read_image, read_labels
 
@@ -135,13 +136,7 @@ class DetectionBatches:
         self.augment_config = augment_config
 
     def indices(self, step: int) -> list[int]:
-        n = len(self.frames)
-        out = []
-        for position in range((step - 1) * self.batch_size, step * self.batch_size):
-            epoch, offset = divmod(position, n)
-            order = np.random.default_rng([self.seed, epoch, 1]).permutation(n)
-            out.append(int(order[offset]))
-        return out
+        return epoch_indices(len(self.frames), self.batch_size, self.seed, step, stream=1)
 
     def __call__(self, step: int) -> tuple[Tensor, list[dict[str, Tensor]]]:
         rng = step_rng(self.seed, step)

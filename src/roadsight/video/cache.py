@@ -13,12 +13,12 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-import numpy as np
 import torch
 from torch import Tensor
 from tqdm import tqdm
 
 from roadsight.datasets.clips import TrackingClips
+from roadsight.datasets.epochs import epoch_indices
 from roadsight.video.candidates import FrameCandidates
 
 
@@ -80,13 +80,7 @@ class CachedClipBatches:
         self.seed = seed
 
     def indices(self, step: int) -> list[int]:
-        n = len(self.cache.clips)
-        out = []
-        for position in range((step - 1) * self.batch_size, step * self.batch_size):
-            epoch, offset = divmod(position, n)
-            order = np.random.default_rng([self.seed, epoch, 2]).permutation(n)
-            out.append(int(order[offset]))
-        return out
+        return epoch_indices(len(self.cache.clips), self.batch_size, self.seed, step, stream=2)
 
     def __call__(self, step: int):
         return self.cache.batch(self.indices(step))
