@@ -36,3 +36,36 @@ def shared_data() -> Path:
     """The folder of real KITTI / Udacity samples (``../shared/data``)."""
     require(SHARED_DATA.is_dir(), f"real samples not found at {SHARED_DATA}")
     return SHARED_DATA
+
+
+@pytest.fixture(scope="session")
+def write_bar_log():
+    """``write(folder, frames) -> driving_log.csv``: a simulator log with real JPEGs of a bright
+    bar whose position is the steering label, on all three cameras (learnable in seconds)."""
+    from datetime import datetime, timedelta
+
+    import numpy as np
+    from PIL import Image
+
+    from roadsight.formats.udacity import DrivingLogRow, udacity_image_name, write_driving_log
+
+    def write(folder: Path, frames: int) -> Path:
+        (folder / "IMG").mkdir(parents=True, exist_ok=True)
+        rng = np.random.default_rng(0)
+        rows = []
+        for i in range(frames):
+            when = datetime(2021, 5, 1, 9, 0, 0) + timedelta(seconds=0.1 * i)
+            steering = float(np.sin(i / 6))
+            names = []
+            for camera in ("center", "left", "right"):
+                pixels = rng.integers(0, 40, (40, 80, 3), dtype=np.uint8)
+                column = int(40 + 30 * steering)
+                pixels[14:34, column - 3:column + 3] = 255
+                name = udacity_image_name(camera, when)
+                Image.fromarray(pixels).save(folder / "IMG" / name, quality=95)
+                names.append(f"IMG/{name}")
+            rows.append(DrivingLogRow(*names, steering, 0.3, 0.0, 15.0))
+        write_driving_log(folder / "driving_log.csv", rows)
+        return folder / "driving_log.csv"
+
+    return write

@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-from datetime import datetime, timedelta
 from pathlib import Path
 
 import numpy as np
@@ -22,9 +21,7 @@ from roadsight.drive.config import DriveConfig, OptimConfig
 from roadsight.drive.models import ModelConfig, build_model
 from roadsight.drive.train import make_loss_at, resolve_config, train
 from roadsight.formats.udacity import (
-    DrivingLogRow,
     read_driving_log,
-    udacity_image_name,
     write_driving_log,
 )
 
@@ -39,26 +36,9 @@ def one_thread():
 
 
 @pytest.fixture(scope="module")
-def tiny_log(tmp_path_factory: pytest.TempPathFactory) -> Path:
+def tiny_log(tmp_path_factory: pytest.TempPathFactory, write_bar_log) -> Path:
     """60 frames: a bright bar whose position is the steering label, on all three cameras."""
-    folder = tmp_path_factory.mktemp("tiny")
-    (folder / "IMG").mkdir()
-    rng = np.random.default_rng(0)
-    rows = []
-    for i in range(60):
-        when = datetime(2021, 5, 1, 9, 0, 0) + timedelta(seconds=0.1 * i)
-        steering = float(np.sin(i / 6))
-        names = []
-        for cam in ("center", "left", "right"):
-            pixels = rng.integers(0, 40, (40, 80, 3), dtype=np.uint8)
-            column = int(40 + 30 * steering)
-            pixels[14:34, column - 3:column + 3] = 255
-            name = udacity_image_name(cam, when)
-            Image.fromarray(pixels).save(folder / "IMG" / name, quality=95)
-            names.append(f"IMG/{name}")
-        rows.append(DrivingLogRow(*names, steering, 0.3, 0.0, 15.0))
-    write_driving_log(folder / "driving_log.csv", rows)
-    return folder / "driving_log.csv"
+    return write_bar_log(tmp_path_factory.mktemp("tiny"), 60)
 
 
 def small_config(data: Path, steps: int, **model) -> DriveConfig:

@@ -14,16 +14,13 @@ import signal
 import tempfile
 from collections import Counter, defaultdict
 from collections.abc import Callable, Iterator
-from datetime import datetime, timedelta
 from pathlib import Path
 
 import numpy as np
 import pytest
-from PIL import Image
 
 from roadsight.cli.main import main
 from roadsight.formats.kitti_object import ObjectLabels, write_image, write_labels, write_split
-from roadsight.formats.udacity import DrivingLogRow, udacity_image_name, write_driving_log
 
 # parser name -> Counter with "cases", "parsed" (read and round-tripped), "refused" (FormatError)
 # and, where a known bug stops a round trip, the number of cases it affected under its name
@@ -90,27 +87,10 @@ def tiny_detector() -> list[str]:
 
 
 @pytest.fixture
-def driving_log(tmp_path: Path) -> Path:
+def driving_log(tmp_path: Path, write_bar_log) -> Path:
     """A simulator driving_log.csv with real JPEGs: 40 frames of a bright bar whose position
     is the steering angle, on all three cameras."""
-    folder = tmp_path / "log"
-    (folder / "IMG").mkdir(parents=True)
-    rng = np.random.default_rng(0)
-    rows = []
-    for i in range(40):
-        when = datetime(2021, 5, 1, 9, 0, 0) + timedelta(seconds=0.1 * i)
-        steering = float(np.sin(i / 6))
-        names = []
-        for camera in ("center", "left", "right"):
-            pixels = rng.integers(0, 40, (40, 80, 3), dtype=np.uint8)
-            column = int(40 + 30 * steering)
-            pixels[14:34, column - 3:column + 3] = 255
-            name = udacity_image_name(camera, when)
-            Image.fromarray(pixels).save(folder / "IMG" / name, quality=95)
-            names.append(f"IMG/{name}")
-        rows.append(DrivingLogRow(*names, steering, 0.3, 0.0, 15.0))
-    write_driving_log(folder / "driving_log.csv", rows)
-    return folder / "driving_log.csv"
+    return write_bar_log(tmp_path / "log", 40)
 
 
 @contextlib.contextmanager
