@@ -4,8 +4,10 @@
 # The recipe is synth-cpu-10m.yaml's (AdamW, cosine, positive_iou 0.5, k-means anchors,
 # BatchNorm trunk; see that file for why each departs from the document's) at twice the
 # resolution: 700 steps of batch 8 (5600 images, 8 passes over the training frames). A step
-# takes ~5.4 s on 2 idle cores, so the run takes about an hour; the 2-hour budget leaves room
-# for a loaded machine and the final evaluation.
+# takes ~4.4 s on 2 idle cores (measured over 400 steps), so the run takes under an hour; the
+# 2-hour budget leaves room for a loaded machine and the final evaluation.
+# Not yet validated: stopped at step 400 it scored only Car Moderate AP|R40 0.80 (the 624x192
+# recipe had 31 by step 200), so check its anchors and learning rate before a full run.
 model:
   backbone: {name: squeezenet_v1, taps: [fire11], weights: null, batch_norm: true}
   input_size: [1248, 384]
