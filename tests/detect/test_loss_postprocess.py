@@ -95,3 +95,19 @@ def test_top_k_and_max_detections_bound_the_output() -> None:
     scores = torch.linspace(0.1, 1.0, 10).view(1, 10, 1)
     out = Postprocess(pre_nms_top_k=5, max_detections=3)(boxes, scores, (1000, 1000))[0]
     torch.testing.assert_close(out["scores"], torch.tensor([1.0, 0.9, 0.8]))
+
+
+def test_bfloat16_head_outputs_give_the_float32_loss() -> None:
+    # Under CPU autocast the head's outputs are bfloat16. A thin box far from the origin
+    # (x 1000.5 -> 1001.9) rounds to zero width in bfloat16, so targets built in the outputs'
+    # dtype give log(0) = inf; the loss must build them (and compute) in float32.
+    anchors = torch.tensor([[995.0, 0.0, 1005.0, 40.0]] * 4)
+    target = {"boxes": torch.tensor([[1000.5, 10.0, 1001.9, 40.0]]), "labels": torch.tensor([1])}
+    matches = torch.tensor([[0, NEGATIVE, NEGATIVE, NEGATIVE]])
+    deltas = torch.full((1, 4, 4), 0.125)  # exact in bfloat16
+    logits = torch.zeros(1, 4, 3)
+    exact = DetectionLoss()(deltas, logits, anchors, matches, [target], CODER)
+    half = DetectionLoss()(deltas.bfloat16(), logits.bfloat16(), anchors, matches, [target],
+                           CODER)
+    assert torch.isfinite(half["loss"])
+    assert half["loss_box"].item() == pytest.approx(exact["loss_box"].item(), rel=1e-6)

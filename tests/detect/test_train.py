@@ -66,6 +66,26 @@ def test_resume_continues_exactly(tiny_kitti, tiny_config, tmp_path) -> None:
         assert torch.equal(once[key], twice[key]), key
 
 
+def test_channels_last_changes_the_layout_not_the_result(tiny_kitti, tiny_config,
+                                                        tmp_path) -> None:
+    config = run_config(tiny_config(), 2, *NO_AUGMENT)
+    nhwc = apply_overrides(config, ["loop.channels_last=true"])
+    train(config, tiny_kitti, tmp_path / "nchw", progress=False)
+    train(nhwc, tiny_kitti, tmp_path / "nhwc", progress=False)
+    fast = load_checkpoint(tmp_path / "nhwc" / "checkpoints" / "last.pt")["model"]
+    convs = [k for k, v in fast.items() if v.ndim == 4]
+    assert convs and all(fast[k].is_contiguous(memory_format=torch.channels_last)
+                         for k in convs)
+
+    def losses(run: str) -> list[float]:
+        with (tmp_path / run / "metrics.csv").open() as handle:
+            return [float(row["loss"]) for row in csv.DictReader(handle)]
+
+    # Only the summation order differs. Weights are not compared: near-tied negatives swap
+    # places in hard-negative mining under rounding, which steers later steps apart.
+    assert np.allclose(losses("nchw"), losses("nhwc"), rtol=1e-3)
+
+
 def test_kmeans_anchors_are_computed_and_saved_when_unset(tiny_kitti, tiny_config,
                                                           tmp_path) -> None:
     config = run_config(tiny_config(anchors="null", anchors_k=2), 1)

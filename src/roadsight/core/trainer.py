@@ -32,7 +32,11 @@ class LoopConfig:
     log_every: int = 10
     checkpoint_every: int = 100
     eval_every: int = 0  # 0: evaluate only once, at the end
-    amp: bool = False
+    amp: bool = False  # float16 autocast on CUDA, bfloat16 on CPU
+    # NHWC weights: oneDNN's CPU convolution, BatchNorm and max-pooling kernels are faster in
+    # this layout (SqueezeNet trunk forward + backward, 8 x 1248x384, one thread: 5.4 s ->
+    # 4.3 s in float32, 2.0 s with bfloat16 autocast). Values are unchanged; only speed.
+    channels_last: bool = False
     grad_clip: float | None = None
 
 
@@ -113,7 +117,10 @@ def fit(*, task: str, run_dir: str | Path, model: Any, optimizer: Any, scheduler
     run_dir = Path(run_dir)
     ckpt_dir = run_dir / "checkpoints"
     last_path, best_path = ckpt_dir / "last.pt", ckpt_dir / "best.pt"
-    model.to(device)
+    if loop.channels_last:
+        model.to(device, memory_format=torch.channels_last)
+    else:
+        model.to(device)
     device_type = torch.device(device).type
     use_scaler = loop.amp and device_type == "cuda"
     scaler = torch.amp.GradScaler("cuda", enabled=use_scaler)

@@ -40,6 +40,9 @@ class DetectionLoss:
     def __call__(self, deltas: Tensor, logits: Tensor, anchors: Tensor, matches: Tensor,
                  targets: list[dict[str, Tensor]], coder: BoxCoder) -> dict[str, Tensor]:
         """``deltas (N, A, 4), logits (N, A, 1+C), anchors (A, 4), matches (N, A)``."""
+        # In float32 whatever the autocast dtype: bfloat16 box targets round a 1000-px
+        # coordinate to 4 px, which can collapse a thin box to zero width (log 0 = inf).
+        deltas, logits = deltas.float(), logits.float()
         positive = matches >= 0
         n_matched = positive.sum().clamp(min=1).to(deltas.dtype)
         gt_boxes = torch.zeros_like(deltas)
