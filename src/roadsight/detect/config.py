@@ -20,7 +20,9 @@ from roadsight.detect.loss import DetectionLoss
 from roadsight.detect.matcher import Matcher
 from roadsight.detect.postprocess import Postprocess
 
-PRESET_DIR = Path(__file__).resolve().parents[3] / "configs" / "detect"
+# Inside the package, so an installed wheel has its presets (the repository's top-level
+# ``configs`` is a link to this folder).
+PRESET_DIR = Path(__file__).resolve().parents[1] / "configs" / "detect"
 
 
 @dataclass

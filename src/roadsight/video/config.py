@@ -21,7 +21,9 @@ from roadsight.datasets.transforms import AugmentConfig
 from roadsight.video.loss import SlotLoss
 from roadsight.video.model import VideoModelConfig
 
-PRESET_DIR = Path(__file__).resolve().parents[3] / "configs" / "video"
+# Inside the package, so an installed wheel has its presets (the repository's top-level
+# ``configs`` is a link to this folder).
+PRESET_DIR = Path(__file__).resolve().parents[1] / "configs" / "video"
 
 
 @dataclass

@@ -3,11 +3,10 @@
 # --frames 1000` (1242x375, 700 train / 300 val frames with the default 70/30 split).
 # The recipe is synth-cpu-10m.yaml's (AdamW, cosine, positive_iou 0.5, k-means anchors,
 # BatchNorm trunk; see that file for why each departs from the document's) at twice the
-# resolution: 700 steps of batch 8 (5600 images, 8 passes over the training frames). A step
-# takes ~4.4 s on 2 idle cores (measured over 400 steps), so the run takes under an hour; the
-# 2-hour budget leaves room for a loaded machine and the final evaluation.
-# Not yet validated: stopped at step 400 it scored only Car Moderate AP|R40 0.80 (the 624x192
-# recipe had 31 by step 200), so check its anchors and learning rate before a full run.
+# resolution, 2000 steps of batch 8 (16000 images, ~23 passes over the 700 training frames,
+# as many as the 10-minute recipe makes over its 210), trained in bfloat16 autocast with
+# NHWC weights (loop.amp, loop.channels_last): on this machine's AMX cores that takes a step
+# from ~7 s to ~2.1 s on one thread, so the run fits on one core in about 75 minutes.
 model:
   backbone: {name: squeezenet_v1, taps: [fire11], weights: null, batch_norm: true}
   input_size: [1248, 384]
@@ -24,10 +23,12 @@ optim:
   lr: 0.002
   weight_decay: 0.01
   batch_size: 8
-  warmup_steps: 50
+  warmup_steps: 100
 loop:
+  amp: true
+  channels_last: true
   grad_clip: 10.0
-  steps: 700
+  steps: 2000
   log_every: 10
   checkpoint_every: 100
   eval_every: 0
