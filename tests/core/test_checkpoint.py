@@ -43,6 +43,20 @@ def test_truncated_checkpoint_is_a_clear_error(tmp_path):
         load_checkpoint(path)
 
 
+def test_a_flipped_bit_in_the_weights_is_refused(tmp_path):
+    # torch.load itself would load the damaged tensor without complaint.
+    path = tmp_path / "c.pt"
+    model = _save(path)
+    data = bytearray(path.read_bytes())
+    at = data.find(model.weight.detach().numpy().tobytes())
+    assert at > 0
+    data[at + 1] ^= 0x04
+    path.write_bytes(bytes(data))
+    assert not torch.equal(torch.load(path, weights_only=True)["model"]["weight"], model.weight)
+    with pytest.raises(CheckpointError, match="CRC mismatch"):
+        load_checkpoint(path)
+
+
 class _Evil:
     def __reduce__(self):
         return (print, ("pwned",))

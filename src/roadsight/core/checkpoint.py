@@ -11,6 +11,7 @@ from __future__ import annotations
 import importlib
 import io
 import pickle
+import zipfile
 from pathlib import Path
 from typing import Any
 
@@ -55,6 +56,21 @@ def save_checkpoint(path: str | Path, *, task: str, config: dict[str, Any], mode
     atomic_write_bytes(path, buffer.getvalue())
 
 
+def _damaged_member(path: Path) -> str | None:
+    """The first member of a zip checkpoint whose CRC-32 does not match, or None.
+
+    torch.save writes a zip with a CRC per record but torch.load never checks them, so a
+    flipped bit inside a weight tensor would load silently as a different model.
+    """
+    if not zipfile.is_zipfile(path):
+        return None  # not torch's zip format: torch.load gives the precise refusal
+    try:
+        with zipfile.ZipFile(path) as archive:
+            return archive.testzip()
+    except (zipfile.BadZipFile, OSError, EOFError):
+        return "the zip directory"
+
+
 def load_checkpoint(path: str | Path, task: str | None = None) -> dict[str, Any]:
     """Load a checkpoint with ``weights_only=True``; refuse foreign, broken or unsafe files."""
     import torch
@@ -62,6 +78,10 @@ def load_checkpoint(path: str | Path, task: str | None = None) -> dict[str, Any]
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"{path}: checkpoint not found")
+    damaged = _damaged_member(path)
+    if damaged:
+        raise CheckpointError(f"{path}: corrupt checkpoint (CRC mismatch in {damaged}: the "
+                              f"file changed after it was written)")
     try:
         payload = torch.load(path, map_location="cpu", weights_only=True)
     except pickle.UnpicklingError as problem:
