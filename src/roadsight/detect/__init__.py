@@ -5,5 +5,6 @@ backbones / trunks (named feature taps), anchors (k-means shapes, anchor grid), 
 postprocess (threshold, top-k, per-class NMS), model (``Detector`` and ``build_from_config``),
 config (dataclasses; presets in ``configs/detect``), train (on ``core.trainer.fit``),
 evaluate (official KITTI protocol), predictor / predict (PyTorch or ONNX Runtime), export
-(ONNX fp32 / INT8), gallery (error gallery), profile (parameters, GFLOPs), bench.
+(ONNX fp32 / INT8) and int8_graph (its graph rewrites), gallery (error gallery), profile
+(parameters, GFLOPs), bench.
 """

@@ -23,7 +23,9 @@ import torch
 from torch import Tensor, nn
 
 from roadsight.core.atomic import atomic_write_bytes
+from roadsight.core.config import config_from_dict
 from roadsight.core.errors import RoadsightError
+from roadsight.detect.config import ModelConfig
 from roadsight.detect.model import Detector
 from roadsight.detect.predictor import CONFIG_KEY, to_input
 
@@ -71,40 +73,22 @@ def export_onnx(model: Detector, model_config: dict, out: str | Path, opset: int
     return Path(out)
 
 
-def float_tail(proto) -> list[str]:
-    """Names of the nodes that stay float in INT8: the prediction convs and all after them.
-
-    The prediction convs' output holds box offsets and class logits side by side in one tensor,
-    and 8 bits on that shared range cost 36 AP on Car Moderate (trained SqueezeNet V1, synthetic
-    val split); after it come the reshapes and the eq. 3.1 decode (exp), where rounding moves
-    boxes. Keeping the tail float costs about a fifth of the INT8 latency at 1248x384.
-    """
-    heads = [node for node in proto.graph.node if node.op_type == "Conv"
-             and node.input[1].startswith("detector.head.")]
-    consumers: dict[str, list] = {}
-    for node in proto.graph.node:
-        for name in node.input:
-            consumers.setdefault(name, []).append(node)
-    tail: dict[str, None] = {}  # ordered set
-    stack = list(heads)
-    while stack:
-        node = stack.pop()
-        if node.name not in tail:
-            tail[node.name] = None
-            stack.extend(c for out in node.output for c in consumers.get(out, []))
-    return list(tail)
-
-
 def quantize_int8(fp32_path: str | Path, out: str | Path, calibration: list[np.ndarray],
                   input_size: tuple[int, int]) -> Path:
     """Static INT8 calibrated on ``calibration`` RGB frames; returns ``out`` (written atomically).
 
     QDQ format (what ONNX Runtime's CPU kernels are optimised for), int8 per-channel weights,
-    uint8 activations with MinMax ranges, every operator of the trunk quantized (Conv, and also
-    the fire modules' Concat and the MaxPools, so activations stay int8 between convolutions
-    instead of being dequantized around each one), and :func:`float_tail` kept float.
-    Measured on a trained SqueezeNet V1 (624x192, 90 synthetic val frames): Car Moderate AP|R40
-    60.99 fp32 -> 60.92 INT8; convolutions alone quantized, with the head: 25.12.
+    uint8 activations with MinMax ranges, every operator after the float stem quantized
+    (Conv, and also the fire modules' Concat and the MaxPools, so activations stay int8
+    between convolutions instead of being dequantized around each one, and the prediction
+    convs), with the graph rewrites of ``detect.int8_graph``: normalisation folded into conv1,
+    a float stem, prediction convs with a range per output channel, a float decode, byte-copy
+    concats. squeezenet-v1 at 1248x384, one thread, process CPU time in one run: 54.4 -> 35.1
+    ms, 0.66x -> 0.43x YOLO11n's fp32 (82.5 ms).
+    Measured with the CLI on the demo's trained SqueezeNet V1 (624x192, 16 calibration frames,
+    90 synthetic val frames), Car AP|R40 easy/moderate/hard: fp32 66.65/60.99/55.33, INT8
+    66.57/60.76/54.34; before the rewrites (prediction conv float) 66.26/61.30/55.63, and with
+    one 8-bit range on the prediction conv's output 35.73/25.12/24.32.
     """
     try:
         from onnxruntime.quantization import (
@@ -118,24 +102,37 @@ def quantize_int8(fp32_path: str | Path, out: str | Path, calibration: list[np.n
         raise RoadsightError("INT8 export needs onnxruntime (pip install onnxruntime)") from None
     if not calibration:
         raise RoadsightError("INT8 calibration needs at least one frame")
+    onnx = _onnx()
+    from roadsight.detect import int8_graph  # imports onnx and onnxruntime, checked above
+
+    inputs = [to_input([rgb], input_size).numpy() for rgb in calibration]
 
     class Frames(CalibrationDataReader):
         def __init__(self) -> None:
-            self.items = iter([{"images": to_input([rgb], input_size).numpy()}
-                               for rgb in calibration])
+            self.items = iter([{"images": x} for x in inputs])
 
         def get_next(self):
             return next(self.items, None)
 
-    onnx = _onnx()
     source = onnx.load(str(fp32_path))
+    meta = {entry.key: entry.value for entry in source.metadata_props}
+    if CONFIG_KEY not in meta:
+        raise RoadsightError(f"{fp32_path}: not a roadsight detector export (no {CONFIG_KEY})")
+    config = config_from_dict(ModelConfig, json.loads(meta[CONFIG_KEY]), where=str(fp32_path))
+    graph = copy.deepcopy(source)
+    int8_graph.fold_input_normalisation(graph)
+    overrides = int8_graph.rescale_prediction_convs(graph, inputs, config)
+    excluded = int8_graph.float_stem(graph) + int8_graph.float_tail(graph)
     with tempfile.TemporaryDirectory() as tmp:
-        target = Path(tmp) / "int8.onnx"
-        quantize_static(str(fp32_path), str(target), Frames(), quant_format=QuantFormat.QDQ,
+        rewritten, target = Path(tmp) / "fp32.onnx", Path(tmp) / "int8.onnx"
+        onnx.save(graph, str(rewritten))
+        quantize_static(str(rewritten), str(target), Frames(), quant_format=QuantFormat.QDQ,
                         per_channel=True, activation_type=QuantType.QUInt8,
                         weight_type=QuantType.QInt8, calibrate_method=CalibrationMethod.MinMax,
-                        nodes_to_exclude=float_tail(source))
+                        nodes_to_exclude=excluded,
+                        extra_options={"TensorQuantOverrides": overrides})
         proto = onnx.load(str(target))
+    int8_graph.share_concat_quantization(proto)
     del proto.metadata_props[:]
     proto.metadata_props.extend(source.metadata_props)
     atomic_write_bytes(out, proto.SerializeToString())
