@@ -7,6 +7,14 @@
 # as many as the 10-minute recipe makes over its 210), trained in bfloat16 autocast with
 # NHWC weights (loop.amp, loop.channels_last): on this machine's AMX cores that takes a step
 # from ~7 s to ~2.1 s on one thread, so the run fits on one core in about 75 minutes.
+# Measured (seed 0, `roadsight detect train --config synth-cpu-2h --data DIR --seed 0` with
+# OMP_NUM_THREADS=1, the other core busy with another job): 78 min of training, then
+# `roadsight detect val` on the 300 val frames, AP|R40 (AP|R11) Easy / Moderate / Hard:
+#   Car         77.69 / 67.74 / 59.37   (75.92 / 68.26 / 61.54)
+#   Pedestrian  11.07 /  5.40 /  4.25   (15.84 / 11.64 / 10.42)
+#   Cyclist     12.06 /  6.38 /  6.13   (14.82 / 12.24 / 10.58)
+# The same recipe in float32 with NCHW weights reached only Car Moderate 0.80 by step 400 of
+# 700 (most likely because its cosine had not yet annealed), at ~4.4 s a step on 2 cores.
 model:
   backbone: {name: squeezenet_v1, taps: [fire11], weights: null, batch_norm: true}
   input_size: [1248, 384]
