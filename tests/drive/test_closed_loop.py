@@ -86,3 +86,28 @@ def test_world_expert_keeps_its_lane_and_a_model_runs_in_closed_loop() -> None:
     model = build_model(ModelConfig(hidden=8)).eval()
     run = drive_lane(901, *model_driver(model), steps=5)
     assert run.steps == 5 and np.isfinite(run.mean_abs_offset_m)
+
+
+def test_a_car_that_makes_no_progress_is_an_intervention() -> None:
+    from roadsight.drive.carracing import STALL_INTERVENTION_STEPS, drive_episode, make_env
+
+    env = make_env(max_steps=400)
+    stats = drive_episode(env, 3, lambda obs, e: np.zeros(3), limit=250, max_steps=250)
+    env.close()
+    # Standing still on the road: never off it, yet reset every 2 s without a new tile.
+    assert stats.off_road_events == 0
+    assert stats.interventions == 250 // STALL_INTERVENTION_STEPS
+
+
+def test_bar_window_shows_the_speedometer_and_hides_the_rest_of_the_dashboard() -> None:
+    import torch
+
+    from roadsight.drive.backbones import BackboneConfig, SimulatorCNN
+
+    cnn = SimulatorCNN(BackboneConfig(crop_top=0.0, crop_bottom=0.125, input_size=(96, 96),
+                                      bar_window=(0.125, 0.25)))
+    x = cnn.crop_resize(torch.ones(1, 3, 96, 96))
+    assert x.shape[-2:] == (96, 96)  # the bottom rows stay
+    assert x[..., :84, :].min() == 1  # the road view is untouched
+    assert x[..., 84:, 12:24].min() == 1 and x[..., 84:, 72:84].min() == 1  # window, mirror
+    assert x[..., 84:, :12].max() == 0 and x[..., 84:, 24:72].max() == 0  # steering etc.

@@ -186,3 +186,29 @@ def test_bench_times_every_architecture() -> None:
     assert [r.label for r in rows] == [r[0] for r in TABLE_ROWS]
     assert all(r.step_ms_sized > 0 and r.train_frames_per_s > 0 for r in rows)
     assert "L2 Fb Skip GT" in format_speed(rows, 1)
+
+
+@pytest.mark.parametrize("arch", ["base", "l2fbskip"])
+def test_motion_input_streams_like_the_training_window(arch: str) -> None:
+    torch.manual_seed(0)
+    model = build_model(ModelConfig(arch=arch, hidden=8, frame_size=(H, W),
+                                    backbone=BackboneConfig(motion=2))).eval()
+    x = frames(4)[:1]
+    uint8 = (x[0].permute(0, 2, 3, 1) * 255).round().to(torch.uint8).numpy()
+    batch = model(frames_to_tensor(uint8)[None])[0]
+    streamed = torch.tensor([model.step(frame) for frame in uint8])
+    torch.testing.assert_close(streamed, batch, rtol=1e-5, atol=1e-5)
+    # Chunks (open-loop evaluation) remember the frames across calls, as step() does.
+    model.reset()
+    feats = frames_to_tensor(uint8)
+    chunked = torch.cat([model.live_features(feats[:3]), model.live_features(feats[3:])])
+    torch.testing.assert_close(chunked, model.features(feats[None])[0])
+    # The earlier frame matters: the same last frame after different history differs.
+    model.reset()
+    still = torch.tensor([model.step(uint8[-1]) for _ in range(3)])
+    assert not torch.allclose(still[-1], streamed[-1], atol=1e-4)
+
+
+def test_motion_is_a_simulator_cnn_option() -> None:
+    with pytest.raises(RoadsightError, match="sim-backbone"):
+        build_backbone(BackboneConfig(name="pilotnet", motion=2))

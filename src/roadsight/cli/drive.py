@@ -287,6 +287,45 @@ def carracing_train(data, arch, steps, seed, threads, overrides, out, quiet) -> 
         click.echo(f"open-loop test: steering MAE {s.mae:.4f} Std {s.std:.4f} RMSE {s.rmse:.4f}")
 
 
+@carracing.command(context_settings=CONTEXT)
+@click.option("--data", required=True, type=click.Path(exists=True),
+              help="Demonstrations the model was trained on (folder written by 'collect').")
+@click.option("--model", "model_path", required=True,
+              type=click.Path(exists=True, dir_okay=False),
+              help="Checkpoint that drives the first iteration (trained on --data).")
+@click.option("--seeds", default="10-39", show_default=True,
+              help="Training tracks, split evenly over the iterations (new tracks each one); "
+                   "keep them apart from the held-out evaluation tracks.")
+@click.option("--iterations", type=COUNT, default=3, show_default=True,
+              help="Drive / label / aggregate / retrain rounds.")
+@click.option("--steps", type=COUNT, help="Optimizer steps per retraining (default: the "
+                                          "checkpoint's).")
+@click.option("--collect-steps", type=COUNT, default=1000, show_default=True,
+              help="Steps per track while the model drives.")
+@click.option("--beta", type=click.FloatRange(0, 1), default=0.0, show_default=True,
+              help="Per-step chance that the expert's action runs instead of the model's.")
+@click.option("--seed", type=int, default=0, show_default=True, help="Mixing seed.")
+@click.option("--threads", type=COUNT, default=1, show_default=True, help="torch CPU threads.")
+@click.option("--out", required=True, type=click.Path(file_okay=False),
+              help="Folder for iterK/{demos,data,run} and dagger.json.")
+@click.option("--quiet", is_flag=True, help="No progress bars.")
+def dagger(data, model_path, seeds, iterations, steps, collect_steps, beta, seed, threads, out,
+           quiet) -> None:
+    """DAgger: the model drives, the expert labels the frames it sees, retrain on the union."""
+    from roadsight.drive.carracing import parse_seeds
+    from roadsight.drive.dagger import dagger as run_dagger
+
+    history = run_dagger(data, model_path, parse_seeds(seeds), iterations, out, steps=steps,
+                         collect_steps=collect_steps, beta=beta, seed=seed, threads=threads,
+                         progress=not quiet)
+    for h in history:
+        click.echo(f"iteration {h.iteration}: driven by {h.driven_by}: return "
+                   f"{h.driving['return_mean']:.1f} +- {h.driving['return_std']:.1f}, "
+                   f"interventions {h.driving['interventions']:.2f}/episode on seeds "
+                   f"{h.seeds[0]}-{h.seeds[-1]}; {h.frames} frames -> {h.checkpoint}")
+    click.echo(f"final model: {history[-1].checkpoint}")
+
+
 @carracing.command(name="eval", context_settings=CONTEXT)
 @click.option("--model", "model_path", type=click.Path(exists=True, dir_okay=False),
               help="Checkpoint to drive with (pixels only).")

@@ -39,6 +39,16 @@ class BackboneConfig:
     features: int = 50  # simulator CNN only: FC size (Fig. 5.10)
     input_size: tuple[int, int] = (16, 32)  # simulator CNN only: (H, W) after the crop
     weights: str | None = None  # vgg16: "imagenet", a state-dict PATH, or None (random)
+    # Simulator CNN only: > 0 stacks each frame with the one ``motion`` steps earlier (6
+    # channels). One frame shows no speed; CarRacing's expert throttles by speed, and a
+    # single-frame model overspeeds into curves (see SteeringModel.features).
+    motion: int = 0
+    # (a, b): keep the ``crop_bottom`` rows instead of dropping them, blanked except columns
+    # a..b and their mirror image 1-b..1-a (fractions of the width; the mirror keeps the
+    # window of a flipped training frame). CarRacing draws its dashboard there: the
+    # speedometer (a state a driver reads, and the only view of speed in one frame) next to
+    # the steering indicator (the label itself, which must stay hidden).
+    bar_window: tuple[float, float] | None = None
 
 
 class _Cropped(nn.Module):
@@ -50,12 +60,25 @@ class _Cropped(nn.Module):
                 or config.crop_top + config.crop_bottom >= 1:
             raise RoadsightError(f"crop_top={config.crop_top} and crop_bottom="
                                  f"{config.crop_bottom} must be fractions leaving some rows")
+        window = config.bar_window
+        if window is not None and not 0 <= window[0] < window[1] <= 1:
+            raise RoadsightError(f"bar_window={window} must be fractions 0 <= a < b <= 1")
         self.crop = (config.crop_top, config.crop_bottom)
+        self.bar_window = None if window is None else tuple(window)
         self.size = size
 
     def crop_resize(self, x: torch.Tensor) -> torch.Tensor:
         h = x.shape[-2]
         top, bottom = round(h * self.crop[0]), h - round(h * self.crop[1])
+        if self.bar_window is not None:
+            w = x.shape[-1]
+            a, b = round(w * self.bar_window[0]), round(w * self.bar_window[1])
+            keep = torch.zeros(w, dtype=torch.bool, device=x.device)
+            keep[a:b] = True
+            keep |= keep.flip(0)
+            x = x.clone()
+            x[..., bottom:, ~keep] = 0.0
+            bottom = h
         x = x[..., top:bottom, :]
         if tuple(x.shape[-2:]) != self.size:
             x = F.interpolate(x, size=self.size, mode="bilinear", align_corners=False,
@@ -71,9 +94,13 @@ class SimulatorCNN(_Cropped):
         if h % 4 or w % 4:
             raise RoadsightError(f"input_size {config.input_size}: both sides must be "
                                  "multiples of 4 (two 2x2 poolings)")
+        if config.motion < 0:
+            raise RoadsightError(f"motion={config.motion}: frames back, 0 for a single frame")
         super().__init__(config, (h, w))
+        self.motion = config.motion
+        channels = 6 if config.motion else 3
         self.body = nn.Sequential(
-            nn.Conv2d(3, 8, 3, padding=1), nn.ReLU(), nn.MaxPool2d(2),  # (B, 8, 8, 16)
+            nn.Conv2d(channels, 8, 3, padding=1), nn.ReLU(), nn.MaxPool2d(2),  # (B, 8, 8, 16)
             nn.Conv2d(8, 8, 3, padding=1), nn.ReLU(), nn.MaxPool2d(2),  # (B, 8, 4, 8)
             nn.Dropout(config.dropout), nn.Flatten(),
             nn.Linear(8 * (h // 4) * (w // 4), config.features),
@@ -171,6 +198,9 @@ def build_backbone(config: BackboneConfig) -> nn.Module:
     """The backbone named by ``config.name`` (one of ``BACKBONES``)."""
     if config.name == "sim":
         return SimulatorCNN(config)
+    if config.motion:
+        raise RoadsightError(f"motion (stacked frames) is a sim-backbone option, not "
+                             f"{config.name}'s")
     if config.name == "pilotnet":
         return PilotNet(config)
     if config.name == "vgg16":

@@ -15,9 +15,11 @@ from __future__ import annotations
 import io
 import math
 import os
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from datetime import datetime, timedelta
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 
@@ -29,9 +31,18 @@ from roadsight.metrics.steering import smoothness
 FPS = 50
 ZOOM_FRAMES = 50  # the first frames zoom in: not driving data
 BAR_ROWS = 12  # bottom rows of the 96x96 observation: speed / steering / gyro indicators
+# Columns of that bar (fractions of the width) that hold only the speedometer: the score
+# digits are left of it, the ABS, steering and gyro indicators right of it.
+SPEEDOMETER = (0.115, 0.167)
 ROAD_HALF_WIDTH = 40 / 6
 AUTONOMY_PENALTY_S = 6.0  # PilotNet: each intervention counts as 6 s of human driving
 OFF_ROAD_INTERVENTION_STEPS = 50  # 1 s off the road -> reset to the centre line
+# 2 s without moving on along the centre line -> reset too: a model that lost the road can
+# circle or weave along its edge at walking pace, touching a tile now and then (so never 1 s
+# fully off it), for the rest of the episode; a safety driver takes over there. Driving at
+# any useful speed passes a centre-line point (~3.5 units) every few steps. (Progress, not
+# new tiles: after a missed tile the car must still be able to drive on to finish the lap.)
+STALL_INTERVENTION_STEPS = 100
 
 
 def make_env(max_steps: int = 1000):
@@ -80,7 +91,8 @@ class PurePursuitExpert:
     (CarRacing's steer is the wheels' target angle in radians; the joint stops at +-0.4).
     A plain ``gain * a`` on the heading error saturated at +-1 half of the time: a jittery
     expert (step-to-step steering std 0.125, 897.8 +- 2.6 return on seeds 1000-1004). This one
-    returns 916.2 +- 2.7 there (smoothness 0.030). Its gain of 3 on the geometric angle drives
+    returns 916.2 +- 2.7 there (smoothness 0.030; 923.7 +- 2.6 with ``curve_points`` 9, 921.7 +-
+    6.1 on seeds 1000-1019). Its gain of 3 on the geometric angle drives
     as well as 1.5 (915.0) but gives labels of a useful size: a model trained with MSE shrinks
     its steering towards 0, and with gain 1.5 (labels mostly inside the joint's +-0.4) the same
     base CNN under-steered and returned 217 +- 213 on those seeds, with gain 3 530 +- 223.
@@ -92,7 +104,11 @@ class PurePursuitExpert:
     wheelbase: float = 3.24  # front to rear axle (car_dynamics WHEELPOS, 162 x SIZE 0.02)
     speed: float = 85.0  # target speed on straights (Box2D units / s)
     curve_speed: float = 50.0  # target speed in sharp curves
-    curve_points: int = 18  # how far ahead the curve that sets the speed is looked for
+    # How far ahead the curve that sets the speed is looked for: 9 points (~31 units) stay
+    # inside the camera's view (~37 units ahead of the car), so a model can see why the expert
+    # brakes. At 18 points it braked for curves no frame shows, and the Base CNN did not brake
+    # (916.2 +- 2.7 expert return on seeds 1000-1004; 923.7 +- 2.6 with 9).
+    curve_points: int = 9
 
     def action(self, env) -> np.ndarray:
         points = centre_line(env)
@@ -163,6 +179,7 @@ def drive_episode(env, seed: int, policy, limit: int = 1000, max_steps: int = 20
     completion_at_limit = 0.0
     steer_history, ctes, frames = [], [], []
     off_steps = off_events = interventions = 0
+    reached, stalled = cross_track_error(points, car_pose(env)[0])[1], 0
     lap = False
     steps = 0
     for steps in range(1, max_steps + 1):
@@ -182,10 +199,16 @@ def drive_episode(env, seed: int, policy, limit: int = 1000, max_steps: int = 20
         else:
             off_events += off_steps == 0
             off_steps += 1
-            if intervene and off_steps >= OFF_ROAD_INTERVENTION_STEPS:
-                interventions += 1
-                off_steps = 0
-                _reset_to_centre(env, points, index)
+        if 0 < (index - reached) % len(points) < len(points) // 2:  # forward, not backward
+            reached, stalled = index, 0
+        else:
+            stalled += 1
+        if intervene and (off_steps >= OFF_ROAD_INTERVENTION_STEPS
+                          or stalled >= STALL_INTERVENTION_STEPS):
+            interventions += 1
+            off_steps = stalled = 0
+            _reset_to_centre(env, points, index)
+            reached = index
         if terminated:
             lap = bool(info.get("lap_finished", False))
             break
@@ -209,14 +232,21 @@ def model_policy(model):
     return policy
 
 
+Policy = Callable[[np.ndarray, Any], np.ndarray]
+
+
 class _Recorder:
-    """The collection policy: saves each frame with the expert's label, executes the label
-    or, during a recovery perturbation, a pushed-off steering."""
+    """The collection policy: saves each frame with the expert's label and executes the
+    label, a pushed-off steering (recovery perturbation) or, with a ``driver``, the driver's
+    action (DAgger: the frames come from the states the learner visits, the labels stay the
+    expert's)."""
 
     def __init__(self, out_dir: Path, expert: PurePursuitExpert, recovery: float,
-                 rng: np.random.Generator, rows: list[DrivingLogRow], start: datetime) -> None:
+                 rng: np.random.Generator, rows: list[DrivingLogRow], start: datetime,
+                 driver: Policy | None = None, beta: float = 0.0) -> None:
         self.out_dir, self.expert, self.recovery, self.rng = out_dir, expert, recovery, rng
         self.rows, self.start = rows, start
+        self.driver, self.beta = driver, beta
         self.step = 0
         self.push_left, self.push = 0, 0.0
 
@@ -234,25 +264,39 @@ class _Recorder:
         self.rows.append(DrivingLogRow(path, path, path, float(label[0]),
                                        float(label[1] - label[2]), float(label[2]),
                                        car_pose(env)[2]))
+        executed = label.copy()
+        if self.driver is not None:
+            # Asked every step, even when the expert's action runs: a recurrent driver's state
+            # must follow every frame.
+            driven = np.asarray(self.driver(observation, env), dtype=np.float64)
+            if self.rng.random() >= self.beta:
+                executed = driven
         if self.push_left == 0 and self.rng.random() < self.recovery:
             self.push_left = int(self.rng.integers(5, 21))
             self.push = float(self.rng.uniform(-0.8, 0.8))
-        executed = label.copy()
         if self.push_left:
             self.push_left -= 1
-            executed[0] = float(np.clip(label[0] + self.push, -1, 1))
+            executed[0] = float(np.clip(executed[0] + self.push, -1, 1))
         return executed
 
 
 def collect(out_dir: str | Path, seeds: list[int], steps: int = 1000,
             expert: PurePursuitExpert | None = None, recovery: float = 0.02,
-            seed: int = 0, progress: bool = True) -> list[EpisodeStats]:
+            seed: int = 0, progress: bool = True, driver: Policy | None = None,
+            reset_driver: Callable[[], None] | None = None, beta: float = 0.0,
+            start: datetime = datetime(2024, 1, 1)) -> list[EpisodeStats]:
     """Record expert demonstrations as ``out_dir/driving_log.csv`` + ``IMG/`` (one recording
-    per track: the file-name timestamps of two episodes are an hour apart).
+    per track: the file-name timestamps of two episodes are an hour apart, the first at
+    ``start``).
 
     With probability ``recovery`` per step a perturbation of 5-20 steps starts, during which
     the executed steering is pushed off by up to +-0.8 while the *label* stays the expert's
     action: the model sees the car leaving the centre line and learns the way back.
+
+    With a ``driver`` (``model_policy(model)``; ``reset_driver`` starts each track, e.g.
+    ``model.reset``) the car executes the driver's action, or the expert's with probability
+    ``beta`` per step, while every label is still the expert's: DAgger's data. The stats are
+    then the driver's own driving on these tracks (interventions included).
     """
     from tqdm import tqdm
 
@@ -260,6 +304,8 @@ def collect(out_dir: str | Path, seeds: list[int], steps: int = 1000,
         # Checked before the environment or any file exists: zero steps would record an
         # empty log and divide by zero elapsed time in the autonomy score.
         raise RoadsightError(f"steps per track must be at least 1, not {steps}")
+    if not 0.0 <= beta <= 1.0:
+        raise RoadsightError(f"beta is a probability in [0, 1], not {beta}")
     expert = expert or PurePursuitExpert()
     out_dir = Path(out_dir)
     rng = np.random.default_rng(seed)
@@ -268,8 +314,10 @@ def collect(out_dir: str | Path, seeds: list[int], steps: int = 1000,
     stats = []
     for episode, track_seed in enumerate(tqdm(seeds, desc="collect", disable=not progress,
                                               leave=False)):
+        if reset_driver is not None:
+            reset_driver()
         recorder = _Recorder(out_dir, expert, recovery, rng, rows,
-                             datetime(2024, 1, 1) + timedelta(hours=episode))
+                             start + timedelta(hours=episode), driver, beta)
         stats.append(drive_episode(env, track_seed, recorder, limit=steps, max_steps=steps))
     env.close()
     write_driving_log(out_dir / "driving_log.csv", rows)
@@ -320,9 +368,13 @@ def default_config():
         test=0.1,
         sequences=SequenceConfig(frame_size=(96, 96), augment=AugmentConfig(
             side_cameras=0.0, flip=0.5, source_width=96)),
+        # 64x64 and the speedometer: at 32x32 with the whole bar cropped the model could not
+        # see its speed, never braked (throttle MAE 0.34, speed up to 100) and left the road
+        # in curves; at 64x64 with the speedometer it learns the throttle (MAE 0.15).
         model=ModelConfig(arch="l2fbskip", feedback="gt", backbone=BackboneConfig(
-            name="sim", crop_top=0.0, crop_bottom=BAR_ROWS / 96, input_size=(32, 32))),
-        loop=LoopConfig(steps=3000, log_every=50, checkpoint_every=500))
+            name="sim", crop_top=0.0, crop_bottom=BAR_ROWS / 96, input_size=(64, 64),
+            bar_window=SPEEDOMETER)),
+        loop=LoopConfig(steps=4000, log_every=50, checkpoint_every=500))
 
 
 def parse_seeds(text: str) -> list[int]:

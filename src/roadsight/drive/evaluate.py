@@ -56,7 +56,7 @@ def predict_log(model: SteeringModel, log: DrivingLog, store: FrameStore,
         for a in range(rows.start, rows.stop, CHUNK):
             b = min(a + CHUNK, rows.stop)
             frames = frames_to_tensor(store.many(log.center[a:b])).to(device)
-            feats = model.backbone(frames)
+            feats = model.live_features(frames)
             out[a:b] = model.step_features(feats).cpu().double().numpy()
             bar.update(b - a)
     bar.close()

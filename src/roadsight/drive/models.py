@@ -129,15 +129,41 @@ class SteeringModel(nn.Module):
                 self.lstm2 = nn.LSTMCell(h + f if arch == "l2fbskip" else h, h)
             self.head = nn.Linear(h, y)
         self._live: tuple[torch.Tensor, State | None] | None = None
+        self._recent: torch.Tensor | None = None  # the last live frames (motion input)
 
     @property
     def recurrent(self) -> bool:
         return self.arch != "base"
 
+    @property
+    def motion(self) -> int:
+        """Frames back of the second stacked input frame (0: one frame per step)."""
+        return getattr(self.backbone, "motion", 0)
+
     def features(self, frames: torch.Tensor) -> torch.Tensor:
-        """``(N, M, 3, H, W)`` -> ``(N, M, F)``: the CNN runs on all frames at once."""
+        """``(N, M, 3, H, W)`` -> ``(N, M, F)``: the CNN runs on all frames at once.
+
+        With ``motion`` g, frame t is stacked with frame t - g of the window, or with its
+        first frame where t < g (live driving does the same from the last reset).
+        """
         n, m = frames.shape[:2]
+        if self.motion:
+            earlier = (torch.arange(m, device=frames.device) - self.motion).clamp(min=0)
+            frames = torch.cat([frames, frames[:, earlier]], dim=2)
         return self.backbone(frames.flatten(0, 1)).view(n, m, -1)
+
+    @torch.no_grad()
+    def live_features(self, frames: torch.Tensor) -> torch.Tensor:
+        """``(T, 3, H, W)`` consecutive live frames -> ``(T, F)``, remembering the last
+        ``motion`` frames across calls (``reset`` forgets them)."""
+        if not self.motion:
+            return self.backbone(frames)
+        seen = frames if self._recent is None else torch.cat([self._recent, frames])
+        first = len(seen) - len(frames)
+        earlier = (torch.arange(first, len(seen), device=frames.device)
+                   - self.motion).clamp(min=0)
+        self._recent = seen[-self.motion:]
+        return self.backbone(torch.cat([frames, seen[earlier]], dim=1))
 
     def forward(self, frames: torch.Tensor, targets: torch.Tensor | None = None,
                 return_hidden: bool = False) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
@@ -197,8 +223,9 @@ class SteeringModel(nn.Module):
 
     # ---- streaming (live driving, evaluation) ------------------------------------------------
     def reset(self) -> None:
-        """Forget the recurrent state and the fed-back commands (y_{-1} = 0)."""
+        """Forget the recurrent state, the fed-back commands (y_{-1} = 0) and the frames."""
         self._live = None
+        self._recent = None
 
     @torch.no_grad()
     def step_features(self, feats: torch.Tensor) -> torch.Tensor:
@@ -217,7 +244,7 @@ class SteeringModel(nn.Module):
         """
         x = frames_to_tensor(prepare_frame(frame, self.frame_size))[None]
         x = x.to(next(self.parameters()).device)
-        out = self.step_features(self.backbone(x))
+        out = self.step_features(self.live_features(x))
         return float(out[-1, 0]), float(out[-1, 1])
 
 

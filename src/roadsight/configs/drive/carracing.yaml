@@ -1,7 +1,8 @@
 # CarRacing-v3 demonstrations (roadsight drive carracing collect): 96x96 chase view. The
-# bottom 12 rows draw the true speed and steering, so they are cropped (12/96 = 0.125) or the
-# model would read its own label. One camera: no side-camera offsets; a mirror flip is a
-# valid augmentation of the top-down view (steering negated).
+# bottom 12 rows (12/96 = 0.125) draw the dashboard: the steering indicator would show the
+# model its own label, so the bar is blanked except the speedometer (bar_window; a single
+# frame shows no speed otherwise, and the model never braked). One camera: no side-camera
+# offsets; a mirror flip is a valid augmentation of the top-down view (steering negated).
 seed: 0
 test: 0.1
 val: 0.0
@@ -22,11 +23,12 @@ model:
     name: sim
     crop_top: 0.0
     crop_bottom: 0.125
-    input_size: [32, 32]
+    input_size: [64, 64]
+    bar_window: [0.115, 0.167]
 optim:
   name: adam
   lr: 0.001
 loop:
-  steps: 3000
+  steps: 4000
   log_every: 50
   checkpoint_every: 500
