@@ -263,7 +263,8 @@ def collect(out, seeds, steps, recovery, seed) -> None:
 @click.option("--out", type=click.Path(file_okay=False), help="Run folder.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def carracing_train(data, arch, steps, seed, threads, overrides, out, quiet) -> None:
-    """Train on CarRacing frames (96x96, status bar cropped; configs/drive/carracing.yaml)."""
+    """Train on CarRacing frames (96x96, the status bar blanked but for the speedometer;
+    configs/drive/carracing.yaml)."""
     import dataclasses
 
     from roadsight.core.config import apply_overrides

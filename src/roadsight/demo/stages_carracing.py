@@ -155,12 +155,13 @@ def report_section(report: Report, outcome) -> None:
     report.text(
         f"A pure-pursuit expert that sees the centre line recorded {len(summary['train_seeds'])} "
         f"training tracks ({summary['collect_steps']} steps each, with recovery "
-        f"perturbations); {summary['arch']} learned to steer from those 96x96 frames (status "
-        f"bar cropped) in {summary['train_steps']} steps. Both then drove tracks "
+        f"perturbations); {summary['arch']} learned to steer from those 96x96 frames (the "
+        f"status bar blanked except the speedometer: its steering indicator would show the "
+        f"label) in {summary['train_steps']} steps. Both then drove tracks "
         f"{seeds[0]}-{seeds[-1]}, never seen in training; return and tile completion are read "
-        f"at the registered {summary['limit']}-step limit. An intervention puts a car that "
-        "stayed off the road for 1 s back on the centre line (autonomy as PilotNet defines it, "
-        "6 s per intervention).")
+        f"at the registered {summary['limit']}-step limit. An intervention puts a car back on "
+        "the centre line after 1 s off the road or 2 s without progress along it (autonomy as "
+        "PilotNet defines it, 6 s per intervention).")
     metrics = list(METRICS)
     if summary["max_steps"] > summary["limit"]:  # driven on: completion at the longer limit
         metrics.insert(3, ("completion_at_end", f"tiles at {summary['max_steps']} %", 1))
