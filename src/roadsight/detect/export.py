@@ -23,11 +23,9 @@ import torch
 from torch import Tensor, nn
 
 from roadsight.core.atomic import atomic_write_bytes
-from roadsight.core.config import config_from_dict
 from roadsight.core.errors import RoadsightError
-from roadsight.detect.config import ModelConfig
 from roadsight.detect.model import Detector
-from roadsight.detect.predictor import CONFIG_KEY, to_input
+from roadsight.detect.predictor import CONFIG_KEY, config_from_metadata, to_input
 
 
 class ExportGraph(nn.Module):
@@ -115,10 +113,7 @@ def quantize_int8(fp32_path: str | Path, out: str | Path, calibration: list[np.n
             return next(self.items, None)
 
     source = onnx.load(str(fp32_path))
-    meta = {entry.key: entry.value for entry in source.metadata_props}
-    if CONFIG_KEY not in meta:
-        raise RoadsightError(f"{fp32_path}: not a roadsight detector export (no {CONFIG_KEY})")
-    config = config_from_dict(ModelConfig, json.loads(meta[CONFIG_KEY]), where=str(fp32_path))
+    config = config_from_metadata({e.key: e.value for e in source.metadata_props}, fp32_path)
     graph = copy.deepcopy(source)
     int8_graph.fold_input_normalisation(graph)
     overrides = int8_graph.rescale_prediction_convs(graph, inputs, config)

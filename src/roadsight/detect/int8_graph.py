@@ -62,6 +62,10 @@ def _set_initializer(graph: onnx.GraphProto, name: str, value: np.ndarray) -> No
         tensor.CopyFrom(new)
 
 
+def _groups(conv: onnx.NodeProto) -> int:
+    return next((a.i for a in conv.attribute if a.name == "group"), 1)
+
+
 def _remove_unused_constants(graph: onnx.GraphProto) -> None:
     used = {name for node in graph.node for name in node.input}
     for node in [n for n in graph.node if n.op_type == "Constant" and n.output[0] not in used]:
@@ -99,8 +103,7 @@ def fold_input_normalisation(proto: onnx.ModelProto) -> bool:
         return False
     mean, std = _constant(graph, sub.input[1]), _constant(graph, div.input[1])
     weight = _constant(graph, conv.input[1])
-    groups = next((a.i for a in conv.attribute if a.name == "group"), 1)
-    if mean is None or std is None or weight is None or groups != 1:
+    if mean is None or std is None or weight is None or _groups(conv) != 1:
         return False
     mean, std = mean.reshape(1, -1, 1, 1), std.reshape(1, -1, 1, 1)  # (1, 3, 1, 1)
     weight = weight / std  # (O, 3, kh, kw) / per input channel
@@ -127,8 +130,7 @@ def _channels(graph: onnx.GraphProto, conv: onnx.NodeProto) -> tuple[int, int] |
     weight = _initializer(graph, conv.input[1])
     if weight is None:
         return None
-    groups = next((a.i for a in conv.attribute if a.name == "group"), 1)
-    return weight.dims[1] * groups, weight.dims[0]
+    return weight.dims[1] * _groups(conv), weight.dims[0]
 
 
 def float_stem(proto: onnx.ModelProto) -> list[str]:

@@ -8,7 +8,7 @@ and evaluations cannot drift apart between the two runtimes.
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Protocol
 
@@ -68,6 +68,15 @@ class TorchPredictor:
         return _numpy(self.model(x, original_sizes=sizes))
 
 
+def config_from_metadata(meta: Mapping[str, str], path: str | Path) -> ModelConfig:
+    """The model config an ONNX export carries in its metadata (``export.export_onnx``)."""
+    from roadsight.core.config import config_from_dict
+
+    if CONFIG_KEY not in meta:
+        raise RoadsightError(f"{path}: not a roadsight detector export (no {CONFIG_KEY})")
+    return config_from_dict(ModelConfig, json.loads(meta[CONFIG_KEY]), where=str(path))
+
+
 class OnnxPredictor:
     """An exported model (``detect.export``) on ONNX Runtime; decoding is in the graph, the
     score selection and NMS run here, in the same code as the PyTorch path."""
@@ -78,8 +87,6 @@ class OnnxPredictor:
         except ImportError:
             raise RoadsightError("running .onnx models needs onnxruntime "
                                  "(pip install onnxruntime)") from None
-        from roadsight.core.config import config_from_dict
-
         options = ort.SessionOptions()
         if threads:
             options.intra_op_num_threads = threads
@@ -88,10 +95,7 @@ class OnnxPredictor:
                                                 providers=["CPUExecutionProvider"])
         except Exception as problem:  # onnxruntime raises its own untyped errors
             raise RoadsightError(f"{path}: cannot load ONNX model ({problem})") from None
-        meta = self.session.get_modelmeta().custom_metadata_map
-        if CONFIG_KEY not in meta:
-            raise RoadsightError(f"{path}: not a roadsight detector export (no {CONFIG_KEY})")
-        config = config_from_dict(ModelConfig, json.loads(meta[CONFIG_KEY]), where=str(path))
+        config = config_from_metadata(self.session.get_modelmeta().custom_metadata_map, path)
         self.classes = config.classes
         self.input_size = (config.input_size[1], config.input_size[0])
         self.background = config.loss.background

@@ -30,10 +30,6 @@ from roadsight.metrics.steering import smoothness
 
 FPS = 50
 ZOOM_FRAMES = 50  # the first frames zoom in: not driving data
-BAR_ROWS = 12  # bottom rows of the 96x96 observation: speed / steering / gyro indicators
-# Columns of that bar (fractions of the width) that hold only the speedometer: the score
-# digits are left of it, the ABS, steering and gyro indicators right of it.
-SPEEDOMETER = (0.115, 0.167)
 ROAD_HALF_WIDTH = 40 / 6
 AUTONOMY_PENALTY_S = 6.0  # PilotNet: each intervention counts as 6 s of human driving
 OFF_ROAD_INTERVENTION_STEPS = 50  # 1 s off the road -> reset to the centre line
@@ -357,24 +353,13 @@ def summarize(stats: list[EpisodeStats]) -> dict[str, float]:
 
 
 def default_config():
-    """Training defaults for CarRacing demonstrations (``configs/drive/carracing.yaml``)."""
-    from roadsight.core.trainer import LoopConfig
-    from roadsight.datasets.steering import AugmentConfig, SequenceConfig
-    from roadsight.drive.backbones import BackboneConfig
+    """Training defaults for CarRacing demonstrations: the packaged
+    ``configs/drive/carracing.yaml`` (one source; its comments say why each value)."""
+    from roadsight.core.config import load_config
     from roadsight.drive.config import DriveConfig
-    from roadsight.drive.models import ModelConfig
 
-    return DriveConfig(
-        test=0.1,
-        sequences=SequenceConfig(frame_size=(96, 96), augment=AugmentConfig(
-            side_cameras=0.0, flip=0.5, source_width=96)),
-        # 64x64 and the speedometer: at 32x32 with the whole bar cropped the model could not
-        # see its speed, never braked (throttle MAE 0.34, speed up to 100) and left the road
-        # in curves; at 64x64 with the speedometer it learns the throttle (MAE 0.15).
-        model=ModelConfig(arch="l2fbskip", feedback="gt", backbone=BackboneConfig(
-            name="sim", crop_top=0.0, crop_bottom=BAR_ROWS / 96, input_size=(64, 64),
-            bar_window=SPEEDOMETER)),
-        loop=LoopConfig(steps=4000, log_every=50, checkpoint_every=500))
+    return load_config(DriveConfig, Path(__file__).resolve().parents[1] / "configs" / "drive"
+                       / "carracing.yaml")
 
 
 def parse_seeds(text: str) -> list[int]:

@@ -53,12 +53,13 @@ def aggregate(out_dir: str | Path, sources: list[str | Path]) -> Path:
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     base = os.path.abspath(out_dir)
+
+    def moved(path: str) -> str:
+        return os.path.relpath(os.path.abspath(path), base)
+
     rows: list[DrivingLogRow] = []
     for source in sources:
         for row in read_steering_log(source).rows():
-            def moved(path: str) -> str:
-                return os.path.relpath(os.path.abspath(path), base)
-
             rows.append(dataclasses.replace(row, center=moved(row.center),
                                             left=moved(row.left), right=moved(row.right)))
     write_driving_log(out_dir / "driving_log.csv", rows)

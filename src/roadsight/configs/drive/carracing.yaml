@@ -23,7 +23,12 @@ model:
     name: sim
     crop_top: 0.0
     crop_bottom: 0.125
+    # 64x64 and the speedometer: at 32x32 with the whole bar cropped the model could not see
+    # its speed, never braked (throttle MAE 0.34, speed up to 100) and left the road in
+    # curves; at 64x64 with the speedometer it learns the throttle (MAE 0.15).
     input_size: [64, 64]
+    # Bar columns (fractions of the width) holding only the speedometer: the score digits are
+    # left of it, the ABS, steering and gyro indicators right of it.
     bar_window: [0.115, 0.167]
 optim:
   name: adam
