@@ -38,6 +38,7 @@ from roadsight.formats.kitti_object_layout import (
 )
 from roadsight.formats.kitti_object_lines import (
     LABEL_FIELDS,
+    MAX_ABS_OCCLUDED,
     OBJECT_TYPES,
     RESULT_FIELDS,
     RowError,
@@ -171,10 +172,14 @@ class ObjectLabels:
     @classmethod
     def _from_matrix(cls, types: np.ndarray, values: np.ndarray, with_score: bool) -> ObjectLabels:
         # values: (N, 14 or 15) numeric columns in file order, the type column removed.
+        occluded = values[:, 1]
+        if with_score:  # any number in results; one that is no integer is the placeholder
+            whole = (occluded == np.trunc(occluded)) & (np.abs(occluded) <= MAX_ABS_OCCLUDED)
+            occluded = np.where(whole, occluded, -1.0)
         return cls(
             type=types.astype(_TYPE_DTYPE, copy=False),
             truncated=values[:, 0].copy(),
-            occluded=values[:, 1].astype(np.int64),
+            occluded=occluded.astype(np.int64),
             alpha=values[:, 2].copy(),
             bbox=values[:, 3:7].copy(),
             dimensions=values[:, 7:10].copy(),
@@ -355,10 +360,9 @@ def _first_invalid_row(types: np.ndarray, values: np.ndarray, is_result: bool) -
     """Index of the first row breaking a rule of ``kitti_object_lines``, checked by column."""
     occluded = values[:, 1]
     bad = ~np.isfinite(values).all(axis=1)
-    bad |= occluded != np.trunc(occluded)
-    bad |= np.abs(occluded) > 2**31
     bad |= (values[:, 5] < values[:, 3]) | (values[:, 6] < values[:, 4])
     if not is_result:
+        bad |= (occluded != np.trunc(occluded)) | (np.abs(occluded) > MAX_ABS_OCCLUDED)
         counted = types != _DONTCARE
         truncated = values[:, 0]
         bad |= counted & ((occluded < 0) | (occluded > 3) | (truncated < 0) | (truncated > 1))

@@ -10,19 +10,17 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import re
 from pathlib import Path
 
 import numpy as np
 
 from roadsight.core.atomic import atomic_write_text
 from roadsight.core.errors import FormatError
-from roadsight.formats.text import read_format_text
+from roadsight.formats.text import DECIMAL, read_format_text
 
 _SHAPES = {"P0": (3, 4), "P1": (3, 4), "P2": (3, 4), "P3": (3, 4), "R0_rect": (3, 3),
            "Tr_velo_to_cam": (3, 4), "Tr_imu_to_velo": (3, 4)}
 _OPTIONAL = ("Tr_imu_to_velo",)
-_NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 
 
 @dataclasses.dataclass(frozen=True, eq=False)
@@ -71,7 +69,7 @@ def read_calib(path: str | Path) -> Calib:
         if len(tokens) != shape[0] * shape[1]:
             raise FormatError(path, number, f"{key} needs {shape[0] * shape[1]} numbers, "
                               f"got {len(tokens)}")
-        bad = [t for t in tokens if not _NUMBER.fullmatch(t) or not math.isfinite(float(t))]
+        bad = [t for t in tokens if not DECIMAL.fullmatch(t) or not math.isfinite(float(t))]
         if bad:
             raise FormatError(path, number, f"{key}: not a number: {bad[0]!r}")
         matrices[key] = np.array([float(t) for t in tokens], dtype=np.float64).reshape(shape)

@@ -9,16 +9,21 @@ file, this parser reads it again to name the first bad line. Both implement the 
 - ground truth has 15 fields, results 16 (the score last); every field after the type is a
   decimal number (``12``, ``-3.5``, ``.5``, ``1e-3``; no ``nan``, ``inf``, ``0x..``, ``1_0``);
 - the type is a KITTI type, compared case-insensitively as the devkit does, and stored in
-  KITTI's spelling; occluded is an integer; boxes have ``x2 >= x1`` and ``y2 >= y1``;
-- ground truth other than DontCare also has occluded in 0..3 and truncated in [0, 1].
-  DontCare rows and result rows carry placeholders (-1, -10, -1000) in the fields a box
-  does not define, so those fields are only required to be numbers.
+  KITTI's spelling; boxes have ``x2 >= x1`` and ``y2 >= y1``;
+- ground truth has an integer occluded, and other than DontCare also occluded in 0..3 and
+  truncated in [0, 1]. DontCare rows and result rows carry placeholders (-1, -10, -1000) in
+  the fields a box does not define, so those fields are only required to be numbers;
+- result rows: the devkit reads truncated and occluded into a variable it never uses, so
+  they may be any number. An occluded that is not an integer (or is beyond int32) reads as
+  -1, the placeholder, because the column is an integer one.
 """
 
 from __future__ import annotations
 
 import math
 import re
+
+from roadsight.formats.text import DECIMAL
 
 OBJECT_TYPES = ("Car", "Van", "Truck", "Pedestrian", "Person_sitting", "Cyclist", "Tram", "Misc",
                 "DontCare")
@@ -29,10 +34,9 @@ FIELD_NAMES = ("type", "truncated", "occluded", "alpha", "x1", "y1", "x2", "y2",
 
 _BY_LOWER = {name.lower(): name for name in OBJECT_TYPES}
 _SEPARATORS = re.compile(r"[ \t\r]+")
-_NUMBER = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 # Occluded is written as an integer; anything beyond this is not an occlusion level or a
 # placeholder but garbage that would not fit the int64 column.
-_MAX_ABS_OCCLUDED = 2**31
+MAX_ABS_OCCLUDED = 2**31
 
 
 class RowError(Exception):
@@ -85,13 +89,14 @@ def _parse_row(tokens: list[str], width: int, is_result: bool) -> tuple[str, lis
                        f"{', '.join(OBJECT_TYPES)})")
     values = [_number(token, index) for index, token in enumerate(tokens[1:], start=1)]
     truncated, occluded = values[0], values[1]
-    if occluded != math.trunc(occluded) or abs(occluded) > _MAX_ABS_OCCLUDED:
+    if not is_result and not is_occlusion_integer(occluded):
         raise _Invalid(f"occluded must be an integer, got {tokens[2]!r}")
     x1, y1, x2, y2 = values[3:7]
+    # tokens[0] is the type, so tokens[4:8] are x1 y1 x2 y2.
     if x2 < x1:
-        raise _Invalid(f"x2 < x1 ({tokens[7]} < {tokens[5]})")
+        raise _Invalid(f"x2 < x1 ({tokens[6]} < {tokens[4]})")
     if y2 < y1:
-        raise _Invalid(f"y2 < y1 ({tokens[8]} < {tokens[6]})")
+        raise _Invalid(f"y2 < y1 ({tokens[7]} < {tokens[5]})")
     if not is_result and kind != "DontCare":
         if occluded not in (0, 1, 2, 3):
             raise _Invalid(f"occluded must be 0, 1, 2 or 3, got {tokens[2]}")
@@ -100,8 +105,13 @@ def _parse_row(tokens: list[str], width: int, is_result: bool) -> tuple[str, lis
     return kind, values
 
 
+def is_occlusion_integer(occluded: float) -> bool:
+    """Whether an occluded value fits the int64 column exactly (the rule for ground truth)."""
+    return occluded == math.trunc(occluded) and abs(occluded) <= MAX_ABS_OCCLUDED
+
+
 def _number(token: str, index: int) -> float:
-    if not _NUMBER.fullmatch(token):
+    if not DECIMAL.fullmatch(token):
         raise _Invalid(f"field {index + 1} ({FIELD_NAMES[index]}) is not a number: {token!r}")
     value = float(token)
     if not math.isfinite(value):

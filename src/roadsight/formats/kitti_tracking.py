@@ -9,6 +9,14 @@ is an integer level 0/1/2 here, and the neighbour class of Pedestrian is spelled
 (the object benchmark's ``Person_sitting``). ``track_id == -1`` marks DontCare rows and
 identity-less detections (a detector's output before tracking has -1 on every row).
 
+Labels are read strictly: truncated is a level (-1 only on DontCare rows), occluded 0..3,
+the type in the benchmark's spelling. Result files are read as TrackEval reads them: it uses
+frame, id, type, box and score and never looks at truncated or occluded, and public detection
+files and most trackers write ``-1`` (or ``0.00``) there. So in results those two fields may be
+any finite number: a value that is a level is kept, anything else reads as -1 (unknown); and
+the type is compared case-insensitively (TrackEval lower-cases it) and stored in KITTI's
+spelling. Numbers are decimals (``12``, ``-3.5``, ``.5``, ``1e-3``), as in the object format.
+
 Everything is validated on read with ``FormatError(path, line, why)``; writers run the same
 parser over the text they are about to write, so no invalid file can be produced by us.
 numpy only (no torch): evaluation and conversion must start fast.
@@ -17,6 +25,7 @@ numpy only (no torch): evaluation and conversion must start fast.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass, fields
 from pathlib import Path
@@ -26,7 +35,7 @@ import numpy as np
 from roadsight.core.atomic import atomic_write_text
 from roadsight.core.errors import FormatError
 from roadsight.formats.kitti_object import ObjectLabels
-from roadsight.formats.text import read_format_text
+from roadsight.formats.text import DECIMAL, read_format_text
 
 TRACKING_TYPES = (
     "Car", "Van", "Truck", "Pedestrian", "Person", "Cyclist", "Tram", "Misc", "DontCare",
@@ -35,7 +44,9 @@ LABEL_FIELDS = 17
 RESULT_FIELDS = 18
 # Object-benchmark spelling that people paste into tracking files by mistake.
 _MISSPELLINGS = {"Person_sitting": "Person"}
+_BY_LOWER = {name.lower(): name for name in TRACKING_TYPES}
 _INT_LIMIT = 2**31  # frames, ids and levels are small; a bigger number is a broken file
+_INTEGER = re.compile(r"[+-]?[0-9]+")
 
 
 @dataclass(frozen=True)
@@ -127,26 +138,43 @@ class SeqmapEntry:
 
 
 def _int(token: str, what: str, path: Path, line: int) -> int:
-    try:
-        value = int(token)
-    except ValueError:
-        raise FormatError(path, line, f"{what} must be an integer, got {token!r}") from None
+    # int() alone would also take '1_0' or non-ASCII digits.
+    if not _INTEGER.fullmatch(token):
+        raise FormatError(path, line, f"{what} must be an integer, got {token!r}")
+    value = int(token)
     if abs(value) >= _INT_LIMIT:
         raise FormatError(path, line, f"{what} out of range: {token!r}")
     return value
 
 
 def _float(token: str, what: str, path: Path, line: int) -> float:
-    try:
-        value = float(token)
-    except ValueError:
-        raise FormatError(path, line, f"{what} must be a number, got {token!r}") from None
+    # float() alone would also take '1_0', ' 1' or 'infinity'; a decimal is what KITTI writes.
+    if not DECIMAL.fullmatch(token):
+        kind = "finite" if token.lower().lstrip("+-") in ("nan", "inf", "infinity") else "a number"
+        raise FormatError(path, line, f"{what} must be {kind}, got {token!r}")
+    value = float(token)
     if not math.isfinite(value):
         raise FormatError(path, line, f"{what} must be finite, got {token!r}")
     return value
 
 
+def _result_level(token: str, what: str, levels: range, path: Path, line: int) -> int:
+    """A result file's truncated/occluded: any finite number; a level is kept, else -1."""
+    value = _float(token, what, path, line)
+    return int(value) if value in levels else -1
+
+
+def _type(token: str, is_result: bool, path: Path, line: int) -> str:
+    kind = _BY_LOWER.get(token.lower()) if is_result else token
+    if kind not in TRACKING_TYPES:
+        hint = (f" (the tracking benchmark spells it {_MISSPELLINGS[token]!r})"
+                if token in _MISSPELLINGS else "")
+        raise FormatError(path, line, f"unknown type {token!r}{hint}")
+    return kind
+
+
 def _parse(text: str, path: Path, n_fields: int, n_frames: int | None) -> TrackingLabels:
+    is_result = n_fields == RESULT_FIELDS
     frames, ids, types, trunc, occ, floats, scores = [], [], [], [], [], [], []
     seen: dict[tuple[int, int], int] = {}
     for number, raw in enumerate(text.splitlines(), start=1):
@@ -166,20 +194,20 @@ def _parse(text: str, path: Path, n_fields: int, n_frames: int | None) -> Tracki
         track_id = _int(tokens[1], "track_id", path, number)
         if track_id < -1:
             raise FormatError(path, number, f"track_id must be >= -1, got {track_id}")
-        kind = tokens[2]
-        if kind not in TRACKING_TYPES:
-            hint = (f" (the tracking benchmark spells it {_MISSPELLINGS[kind]!r})"
-                    if kind in _MISSPELLINGS else "")
-            raise FormatError(path, number, f"unknown type {kind!r}{hint}")
+        kind = _type(tokens[2], is_result, path, number)
         dont_care = kind == "DontCare"
         if dont_care and track_id != -1:
             raise FormatError(path, number, f"DontCare rows must have track_id -1, got {track_id}")
-        truncated = _int(tokens[3], "truncated (tracking level 0/1/2)", path, number)
-        occluded = _int(tokens[4], "occluded", path, number)
-        if not (truncated in (0, 1, 2) or (dont_care and truncated == -1)):
-            raise FormatError(path, number, f"truncated must be 0, 1 or 2, got {truncated}")
-        if not (0 <= occluded <= 3 or (dont_care and occluded == -1)):
-            raise FormatError(path, number, f"occluded must be 0..3, got {occluded}")
+        if is_result:  # not evaluated: see the module docstring
+            truncated = _result_level(tokens[3], "truncated", range(3), path, number)
+            occluded = _result_level(tokens[4], "occluded", range(4), path, number)
+        else:
+            truncated = _int(tokens[3], "truncated (tracking level 0/1/2)", path, number)
+            occluded = _int(tokens[4], "occluded", path, number)
+            if not (truncated in (0, 1, 2) or (dont_care and truncated == -1)):
+                raise FormatError(path, number, f"truncated must be 0, 1 or 2, got {truncated}")
+            if not (0 <= occluded <= 3 or (dont_care and occluded == -1)):
+                raise FormatError(path, number, f"occluded must be 0..3, got {occluded}")
         values = [_float(tokens[i], _FLOAT_NAMES[i - 5], path, number) for i in range(5, 17)]
         x1, y1, x2, y2 = values[1:5]
         if x2 < x1 or y2 < y1:
@@ -195,17 +223,17 @@ def _parse(text: str, path: Path, n_fields: int, n_frames: int | None) -> Tracki
         trunc.append(truncated)
         occ.append(occluded)
         floats.append(values)
-        if n_fields == RESULT_FIELDS:
+        if is_result:
             scores.append(_float(tokens[17], "score", path, number))
     if not frames:
-        return TrackingLabels.empty(with_score=n_fields == RESULT_FIELDS)
+        return TrackingLabels.empty(with_score=is_result)
     table = np.asarray(floats, dtype=np.float64)
     return TrackingLabels(
         frame=np.asarray(frames, np.int64), track_id=np.asarray(ids, np.int64),
         type=np.asarray(types, "<U14"), truncated=np.asarray(trunc, np.int64),
         occluded=np.asarray(occ, np.int64), alpha=table[:, 0], bbox=table[:, 1:5],
         dimensions=table[:, 5:8], location=table[:, 8:11], rotation_y=table[:, 11],
-        score=np.asarray(scores, np.float64) if n_fields == RESULT_FIELDS else None,
+        score=np.asarray(scores, np.float64) if is_result else None,
     )
 
 

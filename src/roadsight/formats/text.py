@@ -1,10 +1,16 @@
-"""Reading a small text file of a format, with every failure as a ``FormatError``."""
+"""Reading a small text file of a format (every failure a ``FormatError``), and its numbers."""
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 
 from roadsight.core.errors import FormatError
+
+# A decimal number as KITTI's files (and every tool that writes them) print it: ``12``,
+# ``-3.5``, ``.5``, ``5.``, ``1e-3``. Not ``nan``, ``inf``, ``0x10`` or ``1_0``, which
+# Python's float() would take.
+DECIMAL = re.compile(r"[+-]?(?:[0-9]+\.?[0-9]*|\.[0-9]+)(?:[eE][+-]?[0-9]+)?")
 
 
 def read_format_text(path: str | Path) -> str:
