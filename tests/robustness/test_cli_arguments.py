@@ -17,12 +17,13 @@ import pytest
 
 from roadsight.cli.lazy import NotBuiltCommand
 from roadsight.cli.main import main_group
+from roadsight.cli.paths import OutputPath
 
 Cli = Callable[..., tuple[int, str, str]]  # the ``cli`` fixture of conftest.py
 
 # Parameters that name something a command writes; every other path parameter is an input.
 OUTPUT_PARAMS = {"out", "out_dir", "run_dir", "json_out", "json_path", "plots_dir", "plot",
-                 "save", "record"}
+                 "save", "record", "video"}
 # Integer options that count things (must be positive) and float options that are shares.
 COUNT_PARAMS = {"frames", "n_frames", "sequences", "repeats", "workers", "objects", "steps",
                 "k", "batch_size", "calib_frames", "threads", "width", "height", "max_frames",
@@ -205,3 +206,43 @@ def test_an_impossible_count_or_share_exits_2_before_any_work(
     line = _error_line(err)
     assert param.opts[0] in line or param.name in line, line
     assert sorted(p.name for p in tmp_path.iterdir()) == [], "outputs were created"
+
+
+OUTPUTS = [(path, command, param) for path, command in LEAVES for param in command.params
+           if param.name in OUTPUT_PARAMS or isinstance(param.type, OutputPath)]
+OUTPUT_IDS = [f"{' '.join(p)} {o.opts[0]}" for p, _, o in OUTPUTS]
+
+
+@pytest.mark.parametrize(("path", "command", "param"), OUTPUTS, ids=OUTPUT_IDS)
+def test_every_output_option_is_checked_when_the_command_line_is_parsed(
+        path: tuple[str, ...], command: click.Command, param: click.Parameter) -> None:
+    assert isinstance(param.type, OutputPath), (
+        f"{param.opts[0]} names an output: give it roadsight.cli.paths.OutputPath with the kind"
+        " it writes, so a wrong path is refused before any work")
+
+
+def _wrong_outputs(tmp_path: Path) -> list[tuple[str, str, str]]:
+    """(case, output path, a word the error must contain) for any kind of output."""
+    (tmp_path / "a-file").write_text("x")
+    (tmp_path / "a-folder").mkdir()
+    return [("under a file", str(tmp_path / "a-file" / "x.json"), "is a file")]
+
+
+@pytest.mark.parametrize(("path", "command", "param"), OUTPUTS, ids=OUTPUT_IDS)
+def test_an_output_path_of_the_wrong_kind_exits_2_with_one_line_and_writes_nothing(
+        path: tuple[str, ...], command: click.Command, param: click.Parameter, tmp_path: Path,
+        cli: Cli) -> None:
+    cases = _wrong_outputs(tmp_path)
+    if not param.type.dir_okay:   # a file output given an existing folder
+        cases.append(("a folder", str(tmp_path / "a-folder"), "is a directory"))
+    if not param.type.file_okay:  # a folder output given an existing file
+        cases.append(("a file", str(tmp_path / "a-file"), "is a file"))
+    before = sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*"))
+    for case, value, why in cases:
+        # The output option comes first, so click converts it before complaining about the
+        # required options this test does not give.
+        code, _, err = cli([*path, param.opts[0], value])
+        assert code == 2, f"{case}: exit {code}: {err[-500:]}"
+        line = _error_line(err)
+        assert param.opts[0] in line and why in line, f"{case}: {line}"
+    assert sorted(p.relative_to(tmp_path) for p in tmp_path.rglob("*")) == before

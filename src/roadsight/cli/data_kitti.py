@@ -7,6 +7,7 @@ from pathlib import Path
 
 import click
 
+from roadsight.cli.paths import OutputPath
 from roadsight.core.atomic import atomic_write_text
 from roadsight.formats.kitti_object import KittiObjectRoot, random_split, read_split, write_split
 from roadsight.formats.kitti_object_stats import DIFFICULTIES, LEVELS, object_statistics
@@ -42,7 +43,7 @@ def split(root: Path, val_fraction: float, seed: int) -> None:
 @click.option("--split", "split_file", type=click.Path(exists=True, dir_okay=False,
               path_type=Path), default=None,
               help="Check only the frames listed in this split file (e.g. ImageSets/val.txt).")
-@click.option("--json", "json_out", type=click.Path(dir_okay=False, path_type=Path),
+@click.option("--json", "json_out", type=OutputPath(dir_okay=False, path_type=Path),
               default=None, help="Also write the statistics to this JSON file.")
 def check(root: Path, split_file: Path | None, json_out: Path | None) -> None:
     """Validate a KITTI object data set and print what it contains.

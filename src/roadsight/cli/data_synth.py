@@ -6,7 +6,9 @@ from pathlib import Path
 
 import click
 
-_OUT = click.Path(file_okay=False, path_type=Path)
+from roadsight.cli.paths import OutputPath
+
+_OUT = OutputPath(file_okay=False, path_type=Path)
 _SEED_HELP = "Random seed: the same seed and options always give the same files."
 _WORKERS_HELP = "Worker processes (the output does not depend on it, only the speed)."
 # Counts and sizes are checked by click, before any file is written.
@@ -84,7 +86,7 @@ def steering_command(out: Path, frames: int, seed: int, workers: int) -> None:
 
 @click.command("preview")
 @click.argument("root", type=click.Path(exists=True, file_okay=False, path_type=Path))
-@click.option("--out", type=click.Path(dir_okay=False, path_type=Path), required=True,
+@click.option("--out", type=OutputPath(dir_okay=False, path_type=Path), required=True,
               help="PNG file to write the contact sheet to.")
 @click.option("--frames", type=_COUNT, default=12, show_default=True,
               help="Number of frames on the sheet, spread evenly over the data set.")

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import click
 
+from roadsight.cli.paths import OutputPath
 from roadsight.core.errors import RoadsightError
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
@@ -40,7 +41,7 @@ def _size(text: str) -> tuple[int, int]:
               help=PRESET_HELP + " Gives the classes and the input size.")
 @click.option("--split", default="train", show_default=True,
               help="ImageSets split to use ('all' for every frame; 'all' is used if missing).")
-@click.option("--save", type=click.Path(dir_okay=False), default=None,
+@click.option("--save", type=OutputPath(dir_okay=False), default=None,
               help="Write the preset with these anchors to this YAML file.")
 @click.option("--seed", default=0, show_default=True, help="Seed of the k-means++ start.")
 def anchors(data: str, k: int, distance: str, preset: str, split: str, save: str | None,
@@ -91,7 +92,7 @@ def anchors(data: str, k: int, distance: str, preset: str, split: str, save: str
 @click.option("--device", default="auto", show_default=True, help="cpu, cuda, cuda:1 or auto.")
 @click.option("--name", default=None, help="Run name: the run goes to runs/detect/NAME "
                                            "(default: the preset's name).")
-@click.option("--out", "run_dir", default=None, type=click.Path(file_okay=False),
+@click.option("--out", "run_dir", default=None, type=OutputPath(file_okay=False),
               help="Run folder (overrides --name).")
 @click.option("--resume", is_flag=True, help="Continue the run in the run folder exactly.")
 @click.option("--seed", type=int, default=None, help="Seed of data order, augmentation, init.")
@@ -148,7 +149,7 @@ def train(preset: str, data: str, steps: int | None, batch_size: int | None, lr:
               help="ImageSets split ('all' for every frame; 'all' is used if missing).")
 @click.option("--limit", type=click.IntRange(min=0), default=0, show_default=True,
               help="Only the first N frames (0: all).")
-@click.option("--out", default=None, type=click.Path(file_okay=False),
+@click.option("--out", default=None, type=OutputPath(file_okay=False),
               help="Also write the KITTI result files to OUT/data/ and the error gallery "
                    "(false positives, misses, poor localization, confusions) to OUT/gallery/.")
 @click.option("--device", default="cpu", show_default=True, help="cpu, cuda or auto.")
@@ -200,7 +201,7 @@ def val(model_path: str, data: str, split: str, limit: int, out: str | None,
               help="Checkpoint (.pt) or ONNX export (.onnx).")
 @click.argument("source", type=click.Path())
 @click.option("--out", default="runs/detect/predict", show_default=True,
-              type=click.Path(file_okay=False),
+              type=OutputPath(file_okay=False),
               help="Writes OUT/data/*.txt (KITTI results) and OUT/images/*.png (drawn).")
 @click.option("--draw-score", type=click.FloatRange(0, 1), default=0.3, show_default=True,
               help="Draw only boxes at or above this score (all are written to data/).")
@@ -225,7 +226,7 @@ def predict(model_path: str, source: str, out: str, draw_score: float, device: s
               help="Checkpoint (.pt) to export.")
 @click.option("--format", "fmt", type=click.Choice(["onnx"]), default="onnx", show_default=True,
               help="Export format.")
-@click.option("--out", required=True, type=click.Path(dir_okay=False), help="Output file.")
+@click.option("--out", required=True, type=OutputPath(dir_okay=False), help="Output file.")
 @click.option("--opset", type=click.IntRange(min=1), default=17, show_default=True,
               help="ONNX opset version.")
 @click.option("--int8", is_flag=True, help="Also quantize to static INT8 (needs --calib); "

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import click
 
+from roadsight.cli.paths import OutputPath
 from roadsight.core.errors import ConfigError, RoadsightError
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
@@ -95,7 +96,7 @@ def _common_train_options(function):
               "l2-fb-skip-gt / l2-fb-pre.")
 @click.option("--feedback", type=click.Choice(["gt", "pre"]),
               help="Training feedback for l2fb / l2fbskip: ground truth or own prediction.")
-@click.option("--out", type=click.Path(file_okay=False), help="Run folder "
+@click.option("--out", type=OutputPath(file_okay=False), help="Run folder "
               "(default runs/drive/<arch>).")
 @click.option("--resume", is_flag=True, help="Continue the run in --out bit for bit.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
@@ -129,9 +130,9 @@ def train(data, config_path, backbone, weights, steps, seed, test, val, device, 
 @click.option("--last", type=LAST_SHARE, default=1.0, show_default=True,
               help="Evaluate only the last fraction of rows (0.2 = the default test block).")
 @click.option("--skip-missing", is_flag=True, help="Drop rows whose images are missing.")
-@click.option("--json", "json_out", type=click.Path(dir_okay=False),
+@click.option("--json", "json_out", type=OutputPath(dir_okay=False),
               help="Write the scores as JSON (a list with one entry per model).")
-@click.option("--plot", type=click.Path(file_okay=False),
+@click.option("--plot", type=OutputPath(file_okay=False),
               help="Folder for predicted-vs-true steering plots (Fig. 5.12), one PNG per model.")
 def val(models, data, last, skip_missing, json_out, plot) -> None:
     """Open-loop MAE, Std and RMSE (eqs 5.2-5.4) on every frame, feeding back own outputs."""
@@ -174,7 +175,7 @@ group.add_command(val, "eval")
 
 @group.command(context_settings=CONTEXT)
 @_common_train_options
-@click.option("--out", type=click.Path(file_okay=False), default="runs/drive/compare",
+@click.option("--out", type=OutputPath(file_okay=False), default="runs/drive/compare",
               show_default=True, help="Folder for the seven runs and table.txt / table.json.")
 @click.option("--rows", help="Comma-separated subset of rows, e.g. 'Base CNN,L2 Fb Skip GT'.")
 @click.option("--quiet", is_flag=True, help="No progress bars.")
@@ -206,7 +207,7 @@ def compare(data, config_path, backbone, weights, steps, seed, test, val, device
               help="Set speed (mph) held by the PI controller.")
 @click.option("--throttle", type=click.Choice(["pi", "model"]), default="pi", show_default=True,
               help="Throttle from the PI speed loop or from the model's throttle output.")
-@click.option("--record", type=click.Path(file_okay=False),
+@click.option("--record", type=OutputPath(file_okay=False),
               help="Save every received frame and the commands as a driving log in this folder.")
 @click.option("--max-messages", type=COUNT, help="Stop after this many telemetry messages.")
 @click.option("--timeout", "timeout_s", type=click.FloatRange(min=0, min_open=True),
@@ -234,7 +235,7 @@ def carracing() -> None:
 
 
 @carracing.command(context_settings=CONTEXT)
-@click.option("--out", required=True, type=click.Path(file_okay=False),
+@click.option("--out", required=True, type=OutputPath(file_okay=False),
               help="Folder for driving_log.csv and IMG/ (the Udacity log format).")
 @click.option("--seeds", default="0-9", show_default=True, help="Training tracks, e.g. 0-9.")
 @click.option("--steps", type=COUNT, default=1000, show_default=True, help="Steps per track.")
@@ -260,7 +261,7 @@ def collect(out, seeds, steps, recovery, seed) -> None:
 @click.option("--threads", type=COUNT, help="torch CPU threads.")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
               help="Override any config field.")
-@click.option("--out", type=click.Path(file_okay=False), help="Run folder.")
+@click.option("--out", type=OutputPath(file_okay=False), help="Run folder.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def carracing_train(data, arch, steps, seed, threads, overrides, out, quiet) -> None:
     """Train on CarRacing frames (96x96, the status bar blanked but for the speedometer;
@@ -307,7 +308,7 @@ def carracing_train(data, arch, steps, seed, threads, overrides, out, quiet) -> 
               help="Per-step chance that the expert's action runs instead of the model's.")
 @click.option("--seed", type=int, default=0, show_default=True, help="Mixing seed.")
 @click.option("--threads", type=COUNT, default=1, show_default=True, help="torch CPU threads.")
-@click.option("--out", required=True, type=click.Path(file_okay=False),
+@click.option("--out", required=True, type=OutputPath(file_okay=False),
               help="Folder for iterK/{demos,data,run} and dagger.json.")
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 def dagger(data, model_path, seeds, iterations, steps, collect_steps, beta, seed, threads, out,
@@ -336,8 +337,8 @@ def dagger(data, model_path, seeds, iterations, steps, collect_steps, beta, seed
               help="The registered time limit at which return and completion are reported.")
 @click.option("--max-steps", type=COUNT, default=2000, show_default=True,
               help="Drive on to this many steps for the second completion figure.")
-@click.option("--video", type=click.Path(dir_okay=False), help="GIF of the first episode.")
-@click.option("--json", "json_out", type=click.Path(dir_okay=False), help="Write scores.")
+@click.option("--video", type=OutputPath(dir_okay=False), help="GIF of the first episode.")
+@click.option("--json", "json_out", type=OutputPath(dir_okay=False), help="Write scores.")
 def carracing_eval(model_path, expert, seeds, limit, max_steps, video, json_out) -> None:
     """Closed-loop scores on held-out tracks: return, completion, laps, autonomy, smoothness."""
     from tqdm import tqdm
@@ -391,7 +392,7 @@ def carracing_eval(model_path, expert, seeds, limit, max_steps, video, json_out)
               help="Steps per road (0.1 s each).")
 @click.option("--speed", type=click.FloatRange(min=0, min_open=True), default=15.0,
               show_default=True, help="Set speed (mph).")
-@click.option("--json", "json_out", type=click.Path(dir_okay=False), help="Write scores.")
+@click.option("--json", "json_out", type=OutputPath(dir_okay=False), help="Write scores.")
 def closed_loop(model_path, expert, seeds, steps, speed, json_out) -> None:
     """Lane keeping in the synthetic world: departures per km and mean |lateral offset|."""
     from roadsight.core.atomic import atomic_write_text
@@ -436,7 +437,7 @@ def bench(backbones, repeats, threads) -> None:
               type=click.Path(exists=True, dir_okay=False), help="Checkpoint (.pt).")
 @click.option("--data", required=True, type=click.Path(exists=True),
               help="Log whose centre frames to drive through.")
-@click.option("--out", required=True, type=click.Path(dir_okay=False),
+@click.option("--out", required=True, type=OutputPath(dir_okay=False),
               help="Video to write: NAME.mp4 (mp4v) or, for any other name, an animated GIF.")
 @click.option("--last", type=LAST_SHARE, default=0.2, show_default=True,
               help="Use the last fraction of rows (the default test block).")

@@ -7,6 +7,7 @@ from pathlib import Path
 
 import click
 
+from roadsight.cli.paths import OutputPath
 from roadsight.core.atomic import atomic_write_text
 
 HELP = """Score KITTI result files with the official 2D object protocol (the C++ devkit's
@@ -49,9 +50,10 @@ def _classes(text: str) -> list[str]:
 @click.option("--classes", default="Car,Pedestrian,Cyclist", show_default=True,
               help="Comma-separated classes to evaluate (the devkit's Car, Pedestrian, "
                    "Cyclist; case-insensitive).")
-@click.option("--json", "json_path", type=click.Path(path_type=Path), default=None,
+@click.option("--json", "json_path", type=OutputPath(dir_okay=False, path_type=Path), default=None,
               help="Also write the APs and 41-point precision / recall vectors as JSON.")
-@click.option("--plots", "plots_dir", type=click.Path(path_type=Path), default=None,
+@click.option("--plots", "plots_dir", type=OutputPath(file_okay=False, path_type=Path),
+              default=None,
               help="Also write one precision-recall PNG per evaluated class into this folder "
                    "(the three difficulties in each plot).")
 @click.option("--legacy-devkit", "--devkit-2017", "legacy_devkit", is_flag=True,

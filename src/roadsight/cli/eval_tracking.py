@@ -7,6 +7,7 @@ from pathlib import Path
 
 import click
 
+from roadsight.cli.paths import OutputPath
 from roadsight.core.atomic import atomic_write_text
 from roadsight.metrics.tracking import evaluate_kitti_tracking, parse_classes
 
@@ -21,7 +22,7 @@ from roadsight.metrics.tracking import evaluate_kitti_tracking, parse_classes
               help="Sequences to score, rows 'SSSS empty 000000 NNNNNN' (NNNNNN = frame count).")
 @click.option("--classes", default="car,pedestrian", show_default=True,
               help="Comma-separated classes to score (KITTI tracking has car and pedestrian).")
-@click.option("--json", "json_path", type=click.Path(path_type=Path), default=None,
+@click.option("--json", "json_path", type=OutputPath(dir_okay=False, path_type=Path), default=None,
               help="Also write the numbers as JSON here (protocol + per-class metrics).")
 def command(gt_dir: Path, res_dir: Path, seqmap: Path, classes: str,
             json_path: Path | None) -> None:

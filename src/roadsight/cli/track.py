@@ -8,8 +8,8 @@ from pathlib import Path
 
 import click
 import numpy as np
-import yaml
 
+from roadsight.cli.paths import OutputPath
 from roadsight.core.atomic import atomic_write_text
 from roadsight.core.errors import RoadsightError
 
@@ -17,13 +17,9 @@ TRACKER_CHOICE = click.Choice(["sort", "bytetrack"])
 
 
 def _overrides(pairs: tuple[str, ...]) -> dict:
-    values = {}
-    for pair in pairs:
-        key, sep, text = pair.partition("=")
-        if not sep or not key:
-            raise RoadsightError(f"--set expects key=value, got {pair!r}")
-        values[key.strip()] = yaml.safe_load(text)
-    return values
+    from roadsight.core.config import parse_override
+
+    return dict(parse_override(pair) for pair in pairs)
 
 
 @click.group(name="track")
@@ -34,7 +30,7 @@ def group() -> None:
 @group.command(name="run")
 @click.option("--det", "--detections", "det_dir", required=True, type=click.Path(path_type=Path),
               help="Folder of detection files SSSS.txt (KITTI tracking, 18 fields, ids -1).")
-@click.option("--out", "out_dir", required=True, type=click.Path(path_type=Path),
+@click.option("--out", "out_dir", required=True, type=OutputPath(file_okay=False, path_type=Path),
               help="Folder to write the track files SSSS.txt (label_02 layout plus score).")
 @click.option("--tracker", type=TRACKER_CHOICE, default="bytetrack", show_default=True,
               help="sort = the SORT baseline; bytetrack = ours (two-stage + recovery).")
@@ -62,7 +58,7 @@ def run(det_dir: Path, out_dir: Path, tracker: str, seqmap: Path | None,
               help="Comma-separated trackers to compare on the same detections.")
 @click.option("--classes", default="car,pedestrian", show_default=True,
               help="Classes to score (car, pedestrian).")
-@click.option("--json", "json_path", type=click.Path(path_type=Path), default=None,
+@click.option("--json", "json_path", type=OutputPath(dir_okay=False, path_type=Path), default=None,
               help="Write {tracker: TrackEval JSON} here.")
 def evaluate(det_dir: Path, gt_dir: Path, seqmap: Path, trackers: str, classes: str,
              json_path: Path | None) -> None:
@@ -87,7 +83,7 @@ def evaluate(det_dir: Path, gt_dir: Path, seqmap: Path, trackers: str, classes: 
 @group.command(name="perturb")
 @click.option("--gt", "gt_dir", required=True, type=click.Path(path_type=Path),
               help="KITTI tracking root (or its label_02 folder) to make detections from.")
-@click.option("--out", "out_dir", required=True, type=click.Path(path_type=Path),
+@click.option("--out", "out_dir", required=True, type=OutputPath(file_okay=False, path_type=Path),
               help="Folder to write detection files SSSS.txt (18 fields, ids -1).")
 @click.option("--seqmap", type=click.Path(path_type=Path), default=None,
               help="Only these sequences (default: every label file).")
@@ -129,7 +125,7 @@ def perturb(gt_dir: Path, out_dir: Path, seqmap: Path | None, drop: float, jitte
 @click.option("--model", "model_path", required=True, type=click.Path(dir_okay=False),
               help="Detector (detect) or temporal detector (video) checkpoint.")
 @click.argument("source", type=click.Path(exists=True))
-@click.option("--out", required=True, type=click.Path(),
+@click.option("--out", required=True, type=OutputPath(),
               help="annotated.mp4 (a video) or a folder for numbered PNG frames.")
 @click.option("--tracker", type=TRACKER_CHOICE, default="bytetrack", show_default=True,
               help="Which tracker links the detections.")

@@ -7,6 +7,8 @@ from pathlib import Path
 
 import click
 
+from roadsight.cli.paths import OutputPath
+
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
 
 
@@ -28,7 +30,7 @@ def group() -> None:
               help="Optimizer steps (preset: 3000).")
 @click.option("--device", default="auto", show_default=True, help="cpu, cuda or auto.")
 @click.option("--name", default=None, help="Run goes to runs/video/NAME (default: preset).")
-@click.option("--out", "run_dir", default=None, type=click.Path(file_okay=False),
+@click.option("--out", "run_dir", default=None, type=OutputPath(file_okay=False),
               help="Run folder (overrides --name).")
 @click.option("--resume", is_flag=True, help="Continue the run in the run folder exactly.")
 @click.argument("overrides", nargs=-1)
@@ -96,7 +98,7 @@ def val(detector_path: str, models: tuple[str, ...], data: str, split: str,
               help="KITTI tracking root with image_02/.")
 @click.option("--split", default="val", show_default=True,
               help="Seqmap split naming the sequences to run.")
-@click.option("--out", required=True, type=click.Path(file_okay=False),
+@click.option("--out", required=True, type=OutputPath(file_okay=False),
               help="Writes OUT/SSSS.txt detections (KITTI tracking results, ids -1), ready for "
                    "`roadsight track run --det OUT`.")
 @click.option("--device", default="cpu", show_default=True, help="cpu, cuda or auto.")

@@ -8,6 +8,8 @@ name the key (and the file when there is one).
 from __future__ import annotations
 
 import dataclasses
+import functools
+import re
 import types
 import typing
 from pathlib import Path
@@ -117,6 +119,50 @@ def config_to_dict(obj: Any) -> Any:
     return obj
 
 
+@functools.cache
+def _yaml_loader() -> type:
+    """PyYAML's safe loader, reading numbers as YAML 1.2 (and every other tool) does.
+
+    PyYAML implements YAML 1.1, where a float needs a dot: ``3e-4`` and ``1e5`` come back as
+    strings, so ``--set optim.lr=3e-4`` would be refused as "expected a number". The extra
+    resolver reads exponent forms without a dot as floats; everything else is unchanged.
+    """
+    import yaml
+
+    class Loader(yaml.SafeLoader):
+        pass
+
+    Loader.add_implicit_resolver(
+        "tag:yaml.org,2002:float",
+        re.compile(r"^[-+]?(?:[0-9][0-9_]*|\.[0-9_]+|[0-9][0-9_]*\.[0-9_]*)[eE][-+]?[0-9]+$"),
+        list("-+0123456789."))
+    return Loader
+
+
+def parse_yaml(text: str) -> Any:
+    """``yaml.safe_load`` with YAML 1.2 numbers (see :func:`_yaml_loader`)."""
+    import yaml
+
+    return yaml.load(text, Loader=_yaml_loader())  # a SafeLoader subclass: no object tags
+
+
+def parse_override(override: str) -> tuple[str, Any]:
+    """``"key.sub=value"`` -> ``("key.sub", value)``, the value read as YAML (``3e-4`` a float).
+
+    The one parser of every command's ``--set``; a malformed pair is a ConfigError.
+    """
+    import yaml
+
+    key, sep, raw = override.partition("=")
+    key = key.strip()
+    if not sep or not key:
+        raise ConfigError(f"override {override!r}: expected key=value")
+    try:
+        return key, parse_yaml(raw)
+    except yaml.YAMLError:
+        raise ConfigError(f"override {override!r}: value is not valid YAML") from None
+
+
 def load_config(cls: type[T], path: str | Path) -> T:
     """Read a YAML file into dataclass ``cls``; errors name the file and the key."""
     import yaml
@@ -131,7 +177,7 @@ def load_config(cls: type[T], path: str | Path) -> T:
     except OSError as problem:
         raise ConfigError(f"{path}: cannot read config ({problem.strerror or problem})") from None
     try:
-        data = yaml.safe_load(text)
+        data = parse_yaml(text)
     except yaml.YAMLError as problem:
         # PyYAML's own message spans several lines with a caret drawing; keep one line.
         mark = getattr(problem, "problem_mark", None)
@@ -154,14 +200,10 @@ def save_config(obj: Any, path: str | Path) -> None:
 
 
 def apply_overrides(obj: T, overrides: list[str] | tuple[str, ...]) -> T:
-    """Return a copy of ``obj`` with ``key.sub=value`` overrides (values parsed as YAML)."""
-    import yaml
-
+    """Return a copy of ``obj`` with ``key.sub=value`` overrides (see :func:`parse_override`)."""
     data = config_to_dict(obj)
     for override in overrides:
-        key, sep, raw = override.partition("=")
-        if not sep or not key:
-            raise ConfigError(f"override {override!r}: expected key=value")
+        key, value = parse_override(override)
         node = data
         parts = key.split(".")
         for part in parts[:-1]:
@@ -170,8 +212,5 @@ def apply_overrides(obj: T, overrides: list[str] | tuple[str, ...]) -> T:
             node = node[part]
         if not isinstance(node, dict) or parts[-1] not in node:
             raise ConfigError(f"override {override!r}: unknown key {parts[-1]!r}")
-        try:
-            node[parts[-1]] = yaml.safe_load(raw)
-        except yaml.YAMLError:
-            raise ConfigError(f"override {override!r}: value is not valid YAML") from None
+        node[parts[-1]] = value
     return config_from_dict(type(obj), data, where="overrides")

@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from roadsight.core.config import config_from_dict, config_to_dict
 from roadsight.core.errors import RoadsightError
 from roadsight.formats.kitti_tracking import (
     TrackingLabels,
@@ -33,7 +34,10 @@ def build_tracker(name: str, **overrides: float | int | bool) -> OnlineTracker:
     if unknown:
         raise RoadsightError(f"{name} has no parameter {', '.join(unknown)}; "
                              f"it has {', '.join(sorted(known))}")
-    return tracker_cls(replace(config_cls(), **overrides))
+    # Typed like every config: a string where a number belongs would otherwise reach numpy.
+    config = config_from_dict(config_cls, {**config_to_dict(config_cls()), **overrides},
+                              where=name)
+    return tracker_cls(config)
 
 
 def track_frames(tracker: OnlineTracker,
