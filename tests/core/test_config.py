@@ -9,6 +9,7 @@ from roadsight.core.config import (
     config_from_dict,
     config_to_dict,
     load_config,
+    parse_override,
     save_config,
 )
 from roadsight.core.errors import ConfigError
@@ -79,3 +80,27 @@ def test_overrides_parse_values_and_refuse_unknown_keys():
         apply_overrides(Model(), ["optim.nope=1"])
     with pytest.raises(ConfigError, match="expected key=value"):
         apply_overrides(Model(), ["optim.lr"])
+
+
+@pytest.mark.parametrize(("text", "value"), [
+    ("3e-4", 3e-4), ("1E5", 1e5), ("-2.5e-3", -2.5e-3), ("1.5e3", 1500.0), (".5e1", 5.0),
+    ("+1e-2", 0.01), ("1.0e-05", 1e-5), ("0.0003", 0.0003), ("3", 3),
+])
+def test_scientific_notation_overrides_are_numbers(text, value):
+    # PyYAML (YAML 1.1) reads "3e-4" as a string; --set optim.lr=3e-4 must still be a number.
+    assert parse_override(f"optim.lr={text}") == ("optim.lr", value)
+    assert apply_overrides(Model(), [f"optim.lr={text}"]).optim.lr == value
+
+
+def test_words_that_look_numeric_stay_strings():
+    assert parse_override("name=e5") == ("name", "e5")
+    assert parse_override("name=3e") == ("name", "3e")
+    assert parse_override("name=1e-4x") == ("name", "1e-4x")
+    with pytest.raises(ConfigError, match="expected a number"):
+        apply_overrides(Model(), ["optim.lr=fast"])
+
+
+def test_a_yaml_preset_with_scientific_notation_loads(tmp_path):
+    path = tmp_path / "c.yaml"
+    path.write_text("optim:\n  lr: 3e-4\n  momentum: 9E-1\n")
+    assert load_config(Model, path).optim == Optim(lr=3e-4, momentum=0.9)

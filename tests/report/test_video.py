@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 
 from roadsight.core.errors import RoadsightError
-from roadsight.report.video import write_frames, write_mp4
+from roadsight.report.video import frames_target, write_frames, write_mp4
 
 
 def _frames(n: int, height: int = 48, width: int = 64) -> list[np.ndarray]:
@@ -101,3 +101,27 @@ def test_png_folder_holds_numbered_lossless_frames(tmp_path: Path) -> None:
     assert names == ["000000.png", "000001.png", "000002.png"]
     np.testing.assert_array_equal(np.asarray(Image.open(tmp_path / "frames/000002.png")),
                                   frames[2])
+
+
+def test_gif_is_an_animated_file_with_every_frame_in_order(tmp_path: Path) -> None:
+    from PIL import Image, ImageSequence
+
+    frames = _frames(4)
+    assert write_frames(frames, tmp_path / "clip.GIF", fps=5) == 4
+    assert (tmp_path / "clip.GIF").is_file()   # a file, not a folder of PNGs
+    with Image.open(tmp_path / "clip.GIF") as gif:
+        assert gif.format == "GIF" and gif.n_frames == 4 and gif.info["duration"] == 200
+        decoded = [np.asarray(f.convert("RGB")) for f in ImageSequence.Iterator(gif)]
+    for got, want in zip(decoded, frames, strict=True):
+        # 256 colours a frame: these three colours survive exactly.
+        np.testing.assert_array_equal(got, want)
+
+
+@pytest.mark.parametrize("name", ["clip.avi", "clip.MOV", "frame.png", "x.jpg"])
+def test_a_suffix_we_cannot_write_is_refused_not_made_a_folder(tmp_path: Path,
+                                                               name: str) -> None:
+    with pytest.raises(RoadsightError, match=r"cannot write \.\w+ files; name an \.mp4"):
+        write_frames(_frames(2), tmp_path / name)
+    assert list(tmp_path.iterdir()) == []
+    assert [frames_target(n) for n in ("a.mp4", "a.gif", "frames", "run.v2")] == [
+        "mp4", "gif", "folder", "folder"]

@@ -54,11 +54,10 @@ def test_writes_png_frames_and_mp4(tmp_path: Path) -> None:
     assert len(again) == 6 and again[0].shape == (60, 120, 3)
 
 
-def test_predict_command_tracks_a_folder_with_a_detector_checkpoint(tmp_path: Path) -> None:
+def _detector_checkpoint(tmp_path: Path) -> Path:
+    """An untrained one-class detector, small enough to run on a few frames here."""
     import torch
-    from click.testing import CliRunner
 
-    from roadsight.cli.main import main_group
     from roadsight.core.checkpoint import save_checkpoint
     from roadsight.core.config import config_to_dict
     from roadsight.detect.config import BackboneConfig, DetectConfig, ModelConfig
@@ -71,9 +70,37 @@ def test_predict_command_tracks_a_folder_with_a_detector_checkpoint(tmp_path: Pa
     save_checkpoint(tmp_path / "det.pt", task="detect",
                     config=config_to_dict(DetectConfig(model=model)),
                     model=build_detector(model, weights=None))
+    return tmp_path / "det.pt"
+
+
+def test_predict_command_tracks_a_folder_with_a_detector_checkpoint(tmp_path: Path) -> None:
+    from click.testing import CliRunner
+
+    from roadsight.cli.main import main_group
+
+    _detector_checkpoint(tmp_path)
     run = CliRunner().invoke(main_group, ["track", "predict", "--model", str(tmp_path / "det.pt"),
                                           str(_frames(tmp_path / "in", 3)), "--out",
                                           str(tmp_path / "out")])
     assert run.exit_code == 0, run.output
     assert "3 frames tracked" in run.output
     assert len(list((tmp_path / "out").glob("*.png"))) == 3
+
+
+def test_predict_command_writes_a_gif_file_and_refuses_a_suffix_it_cannot_write(
+        tmp_path: Path) -> None:
+    from click.testing import CliRunner
+    from PIL import Image
+
+    from roadsight.cli.main import main_group
+
+    model, source = _detector_checkpoint(tmp_path), str(_frames(tmp_path / "in", 3))
+    run = CliRunner().invoke(main_group, ["track", "predict", "--model", str(model), source,
+                                          "--out", str(tmp_path / "x.gif")])
+    assert run.exit_code == 0, run.output
+    with Image.open(tmp_path / "x.gif") as gif:   # a real GIF, not a folder named x.gif
+        assert gif.format == "GIF" and gif.n_frames == 3
+    run = CliRunner().invoke(main_group, ["track", "predict", "--model", str(model), source,
+                                          "--out", str(tmp_path / "x.avi")])
+    assert run.exit_code != 0 and "cannot write .avi files" in str(run.exception)
+    assert not (tmp_path / "x.avi").exists()

@@ -126,7 +126,8 @@ def perturb(gt_dir: Path, out_dir: Path, seqmap: Path | None, drop: float, jitte
               help="Detector (detect) or temporal detector (video) checkpoint.")
 @click.argument("source", type=click.Path(exists=True))
 @click.option("--out", required=True, type=OutputPath(),
-              help="annotated.mp4 (a video) or a folder for numbered PNG frames.")
+              help="annotated.mp4 (a video), annotated.gif, or a folder for numbered PNG "
+                   "frames.")
 @click.option("--tracker", type=TRACKER_CHOICE, default="bytetrack", show_default=True,
               help="Which tracker links the detections.")
 @click.option("--trail", type=click.IntRange(min=0), default=15, show_default=True,
@@ -143,10 +144,11 @@ def predict(model_path: str, source: str, out: str, tracker: str, trail: int, fp
     from roadsight.core.checkpoint import load_model
     from roadsight.core.device import resolve_device
     from roadsight.detect.predictor import to_input
-    from roadsight.report.video import write_frames
+    from roadsight.report.video import frames_target, write_frames
     from roadsight.track.annotate import TrackDrawer, read_frames, track_stream
     from roadsight.track.runner import build_tracker
 
+    frames_target(out)  # a suffix we cannot write is refused before the model loads
     chosen = resolve_device(device)
     model = load_model(model_path).to(chosen)
     detector = getattr(model, "detector", model)   # a video model wraps its detector

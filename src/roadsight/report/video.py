@@ -1,4 +1,5 @@
-"""Writing a sequence of RGB frames: an ``.mp4`` video, or a folder of numbered PNG images.
+"""Writing a sequence of RGB frames: an ``.mp4`` video, an animated ``.gif``, or a folder of
+numbered PNG images.
 
 One writer for every command that produces a clip (``track predict``, ``drive predict``), so
 they share the codec, the atomic naming and the error messages:
@@ -8,7 +9,12 @@ they share the codec, the atomic naming and the error messages:
   place, so frames go to a hidden temporary name in the target folder that is renamed onto the
   target only when the video is complete: a crash or an error never leaves a half-written
   file under the requested name (the temporary file is removed).
-- anything else: a folder of ``000000.png``, ``000001.png``, ... each written atomically.
+- ``.gif``: Pillow's animated GIF (256 colours a frame, no codec needed, plays in any browser
+  and in a report), written atomically; the frames are held in memory until the file is
+  written, so it is for clips, not hours.
+- a name without one of those suffixes: a folder of ``000000.png``, ``000001.png``, ... each
+  written atomically. A name ending like another video or image format (``.avi``, ``.png``,
+  ...) is refused: silently making a folder called ``clip.avi`` is never what was meant.
 
 Frames are (H, W, 3) uint8 RGB, all of one size. MPEG-4 stores colour at half resolution
 (4:2:0), so the encoder needs even sizes and would crop an odd row or column: odd frames are
@@ -28,13 +34,36 @@ from roadsight.core.atomic import atomic_write_bytes
 from roadsight.core.errors import RoadsightError
 
 VIDEO_SUFFIX = ".mp4"
+GIF_SUFFIX = ".gif"
+# Suffixes of files we cannot write: a folder of PNGs under such a name would surprise.
+_NOT_A_FOLDER = {".avi", ".mov", ".mkv", ".webm", ".m4v", ".mpg", ".mpeg", ".wmv", ".flv",
+                 ".png", ".jpg", ".jpeg", ".bmp", ".tif", ".tiff", ".webp", ".apng"}
+
+
+def frames_target(out: str | Path) -> str:
+    """What ``write_frames`` makes of ``out``: ``"mp4"``, ``"gif"`` or ``"folder"``.
+
+    A suffix of another video or image format is a RoadsightError, so a command can check
+    its ``--out`` before it does any work.
+    """
+    suffix = Path(out).suffix.lower()
+    if suffix == VIDEO_SUFFIX:
+        return "mp4"
+    if suffix == GIF_SUFFIX:
+        return "gif"
+    if suffix in _NOT_A_FOLDER:
+        raise RoadsightError(f"{out}: cannot write {suffix} files; name an .mp4 video, a .gif "
+                             "or a folder (for numbered PNG frames)")
+    return "folder"
 
 
 def write_frames(frames: Iterable[np.ndarray], out: str | Path, fps: float = 10.0) -> int:
-    """Write ``frames`` to ``out`` (``.mp4`` -> a video, else a folder of PNGs); the count."""
-    out = Path(out)
-    if out.suffix.lower() == VIDEO_SUFFIX:
+    """Write ``frames`` to ``out`` (``.mp4`` video, ``.gif``, else a folder of PNGs); the count."""
+    kind = frames_target(out)
+    if kind == "mp4":
         return write_mp4(frames, out, fps)
+    if kind == "gif":
+        return write_gif(frames, out, fps)
     return write_png_folder(frames, out)
 
 
@@ -100,3 +129,28 @@ def write_png_folder(frames: Iterable[np.ndarray], folder: str | Path) -> int:
         atomic_write_bytes(folder / f"{count:06d}.png", buffer.getvalue())
         count += 1
     return count
+
+
+def write_gif(frames: Iterable[np.ndarray], path: str | Path, fps: float = 10.0) -> int:
+    """Write ``frames`` (RGB uint8) as an animated, looping GIF at ``path``; the frame count.
+
+    GIF delays are in hundredths of a second, so the frame rate is rounded to that grid.
+    """
+    from PIL import Image
+
+    path = Path(path)
+    if not fps > 0:
+        raise RoadsightError(f"{path}: the frame rate must be positive, got {fps}")
+    images: list[Image.Image] = []
+    size = None
+    for rgb in frames:
+        rgb = _checked(rgb, len(images), size)
+        size = rgb.shape[:2]
+        images.append(Image.fromarray(rgb))
+    if not images:
+        raise RoadsightError(f"{path}: no frames to write")
+    buffer = io.BytesIO()
+    images[0].save(buffer, format="GIF", save_all=True, append_images=images[1:], loop=0,
+                   duration=max(10, round(100.0 / fps) * 10))
+    atomic_write_bytes(path, buffer.getvalue())
+    return len(images)
