@@ -125,3 +125,14 @@ def test_a_suffix_we_cannot_write_is_refused_not_made_a_folder(tmp_path: Path,
     assert list(tmp_path.iterdir()) == []
     assert [frames_target(n) for n in ("a.mp4", "a.gif", "frames", "run.v2")] == [
         "mp4", "gif", "folder", "folder"]
+
+
+def test_an_existing_path_of_the_wrong_kind_is_refused_before_writing(tmp_path: Path) -> None:
+    (tmp_path / "notes.txt").write_text("keep")
+    (tmp_path / "old.mp4").mkdir()
+    with pytest.raises(RoadsightError, match="is a file; PNG frames need a folder"):
+        write_frames(_frames(2), tmp_path / "notes.txt")
+    with pytest.raises(RoadsightError, match="is a folder; the mp4 needs a file name"):
+        write_frames(_frames(2), tmp_path / "old.mp4")
+    assert (tmp_path / "notes.txt").read_text() == "keep"
+    assert list((tmp_path / "old.mp4").iterdir()) == []

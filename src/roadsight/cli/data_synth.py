@@ -86,8 +86,8 @@ def steering_command(out: Path, frames: int, seed: int, workers: int) -> None:
 
 @click.command("preview")
 @click.argument("root", type=click.Path(exists=True, file_okay=False, path_type=Path))
-@click.option("--out", type=OutputPath(dir_okay=False, path_type=Path), required=True,
-              help="PNG file to write the contact sheet to.")
+@click.option("--out", type=OutputPath(dir_okay=False, path_type=Path, suffixes=(".png",)),
+              required=True, help="PNG file to write the contact sheet to.")
 @click.option("--frames", type=_COUNT, default=12, show_default=True,
               help="Number of frames on the sheet, spread evenly over the data set.")
 def preview(root: Path, out: Path, frames: int) -> None:

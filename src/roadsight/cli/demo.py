@@ -12,8 +12,8 @@ from roadsight.cli.paths import OutputPath
 @click.command("demo")
 @click.option("--budget", type=click.Choice(["small", "full"]), default="small",
               show_default=True,
-              help="small: about 30 minutes on 2 CPU cores; full: the document's recipes "
-                   "(overnight or on a GPU).")
+              help="small: about 15 minutes on 2 idle CPU cores; full: the document's "
+                   "recipes (overnight or on a GPU).")
 @click.option("--out", type=OutputPath(file_okay=False, path_type=Path), default=Path("runs/demo"),
               show_default=True, help="Folder for every stage's output and report.html.")
 @click.option("--seed", type=int, default=0, show_default=True,
@@ -25,9 +25,11 @@ from roadsight.cli.paths import OutputPath
 def command(budget: str, out: Path, seed: int, workers: int, force: bool) -> None:
     """Run the whole pipeline on the synthetic world and write OUT/report.html.
 
-    Stages: synthesise KITTI object data, evaluate with the official KITTI protocol, then
-    (as they are built) train and export the detector, the video detector and tracker, and
-    the steering models. Each stage caches its output, so an interrupted demo resumes.
+    Stages: synthesise KITTI object data and evaluate a simulated detector with the official
+    KITTI protocol; train, evaluate and export the detector; synthesise tracking sequences and
+    compare SORT with our tracker (TrackEval); train the F&D temporal detector; train the
+    seven steering architectures, drive unseen roads in closed loop, and drive CarRacing.
+    Each stage caches its output, so an interrupted demo resumes.
     """
     from roadsight.demo.pipeline import run_demo
 

@@ -16,12 +16,15 @@ import click
 
 class OutputPath(click.Path):
     """``click.Path`` for outputs: the kind is checked if the path exists (``file_okay`` /
-    ``dir_okay`` as in click), and its nearest existing ancestor must be a folder."""
+    ``dir_okay`` as in click), its nearest existing ancestor must be a folder, and with
+    ``suffixes`` the name must end in one of them (a PNG written under ``sheet.txt`` is a
+    mistake the user would only find later)."""
 
     def __init__(self, *, file_okay: bool = True, dir_okay: bool = True,
-                 path_type: type | None = None) -> None:
+                 path_type: type | None = None, suffixes: tuple[str, ...] = ()) -> None:
         super().__init__(exists=False, file_okay=file_okay, dir_okay=dir_okay,
                          path_type=path_type)
+        self.suffixes = suffixes  # lower case; empty = any name
 
     def convert(self, value: Any, param: click.Parameter | None,
                 ctx: click.Context | None) -> Any:
@@ -33,4 +36,7 @@ class OutputPath(click.Path):
                     self.fail(f"{str(path)!r}: {str(parent)!r} is a file, not a folder", param,
                               ctx)
                 break
+        if self.suffixes and path.suffix.lower() not in self.suffixes:
+            self.fail(f"{str(path)!r}: the file written is {' or '.join(self.suffixes)}; give"
+                      " a name ending so", param, ctx)
         return converted

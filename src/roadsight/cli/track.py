@@ -66,13 +66,16 @@ def evaluate(det_dir: Path, gt_dir: Path, seqmap: Path, trackers: str, classes: 
     from roadsight.metrics.tracking import evaluate_kitti_tracking, parse_classes
     from roadsight.track.runner import build_tracker, track_folder
 
-    names = [n.strip() for n in trackers.split(",") if n.strip()]
+    names = list(dict.fromkeys(n.strip() for n in trackers.split(",") if n.strip()))
+    if not names:
+        raise RoadsightError(f"--trackers: no tracker named in {trackers!r} (sort, bytetrack)")
+    built = {name: build_tracker(name) for name in names}  # every name checked before work
     wanted = parse_classes(classes)
     report = {}
     with tempfile.TemporaryDirectory(prefix="roadsight-track-") as tmp:
-        for name in names:
+        for name, tracker in built.items():
             out = Path(tmp) / name
-            track_folder(det_dir, out, build_tracker(name), seqmap)
+            track_folder(det_dir, out, tracker, seqmap)
             result = evaluate_kitti_tracking(gt_dir, out, seqmap, classes=wanted)
             click.echo(f"== {name}\n{result.table()}")
             report[name] = result.to_json_dict()

@@ -27,7 +27,7 @@ def group() -> None:
 @click.option("--config", "preset", default="fd", show_default=True,
               help="Preset from configs/video (d, f, fd, convlstm) or a YAML path.")
 @click.option("--steps", type=click.IntRange(min=1), default=None,
-              help="Optimizer steps (preset: 3000).")
+              help="Optimizer steps (default: the preset's; 600 in every packaged preset).")
 @click.option("--device", default="auto", show_default=True, help="cpu, cuda or auto.")
 @click.option("--name", default=None, help="Run goes to runs/video/NAME (default: preset).")
 @click.option("--out", "run_dir", default=None, type=OutputPath(file_okay=False),

@@ -19,7 +19,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
-from roadsight.core.errors import FormatError
+from roadsight.core.errors import FormatError, RoadsightError
 from roadsight.formats.kitti_object import ObjectLabels, read_calib, read_labels_stacked
 from roadsight.formats.kitti_object_image import image_size, read_image
 from roadsight.formats.kitti_object_layout import KittiObjectRoot
@@ -66,6 +66,9 @@ def object_statistics(root: str | Path | KittiObjectRoot, frames: Sequence[str] 
     kitti = root if isinstance(root, KittiObjectRoot) else KittiObjectRoot(root)
     listed = frames is not None
     frame_ids = list(frames) if listed else kitti.frame_ids()
+    if not frame_ids:  # statistics of nothing would read as a valid, empty data set
+        raise RoadsightError("no frames to check: the list of frames is empty" if listed
+                             else f"{kitti.image_dir}: no images (*.png)")
     if verify and not listed:
         _check_no_orphans(kitti, frame_ids)
     labels = read_labels_stacked([kitti.label_path(fid) for fid in frame_ids]).labels

@@ -148,6 +148,8 @@ def _frame_ids(label_dir: Path,
         ids = have
     else:
         ids = [f"{f:06d}" if isinstance(f, int) else str(f) for f in frames]
+        if not ids:
+            raise RoadsightError("no frames to evaluate: the list of frames is empty")
         if len(set(ids)) != len(ids):
             raise RoadsightError("a frame is listed twice in the frames to evaluate")
         missing = sorted(set(ids) - set(have))

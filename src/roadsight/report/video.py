@@ -46,15 +46,18 @@ def frames_target(out: str | Path) -> str:
     A suffix of another video or image format is a RoadsightError, so a command can check
     its ``--out`` before it does any work.
     """
-    suffix = Path(out).suffix.lower()
-    if suffix == VIDEO_SUFFIX:
-        return "mp4"
-    if suffix == GIF_SUFFIX:
-        return "gif"
+    path = Path(out)
+    suffix = path.suffix.lower()
     if suffix in _NOT_A_FOLDER:
         raise RoadsightError(f"{out}: cannot write {suffix} files; name an .mp4 video, a .gif "
                              "or a folder (for numbered PNG frames)")
-    return "folder"
+    kind = {VIDEO_SUFFIX: "mp4", GIF_SUFFIX: "gif"}.get(suffix, "folder")
+    if kind == "folder" and path.exists() and not path.is_dir():
+        raise RoadsightError(f"{out}: is a file; PNG frames need a folder (or name an .mp4 / "
+                             ".gif)")
+    if kind != "folder" and path.is_dir():
+        raise RoadsightError(f"{out}: is a folder; the {kind} needs a file name")
+    return kind
 
 
 def write_frames(frames: Iterable[np.ndarray], out: str | Path, fps: float = 10.0) -> int:

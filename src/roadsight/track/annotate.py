@@ -18,6 +18,7 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from roadsight.core.errors import RoadsightError
+from roadsight.formats.image import decode_rgb
 from roadsight.track.state import FrameTracks, OnlineTracker
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
@@ -38,7 +39,7 @@ def read_frames(source: str | Path) -> Iterator[np.ndarray]:
         if not paths:
             raise RoadsightError(f"{source}: no images ({', '.join(IMAGE_SUFFIXES)})")
         for path in paths:
-            yield np.asarray(Image.open(path).convert("RGB"))
+            yield decode_rgb(path, path)  # a corrupt frame is a FormatError naming it
         return
     if source.suffix.lower() not in VIDEO_SUFFIXES or not source.is_file():
         raise RoadsightError(f"{source}: not a folder of images or a video file")

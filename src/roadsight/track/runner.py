@@ -89,6 +89,8 @@ def track_folder(det_dir: str | Path, out_dir: str | Path, tracker: OnlineTracke
     gets a result file (empty when nothing was tracked), as TrackEval requires.
     """
     det_dir, out_dir = Path(det_dir), Path(out_dir)
+    if not det_dir.is_dir():
+        raise RoadsightError(f"{det_dir}: no such folder (expected detection files SSSS.txt)")
     if seqmap is not None:
         plan = [(e.name, e.n_frames) for e in read_seqmap(seqmap)]
     else:
