@@ -104,3 +104,18 @@ def test_predict_command_writes_a_gif_file_and_refuses_a_suffix_it_cannot_write(
                                           "--out", str(tmp_path / "x.avi")])
     assert run.exit_code != 0 and "cannot write .avi files" in str(run.exception)
     assert not (tmp_path / "x.avi").exists()
+
+
+def test_predict_command_reports_a_corrupt_frame_by_name(tmp_path: Path) -> None:
+    from click.testing import CliRunner
+
+    from roadsight.cli.main import main_group
+    from roadsight.core.errors import FormatError
+
+    model, source = _detector_checkpoint(tmp_path), _frames(tmp_path / "in", 2)
+    (source / "000002.png").write_bytes(b"not a png")
+    run = CliRunner().invoke(main_group, ["track", "predict", "--model", str(model),
+                                          str(source), "--out", str(tmp_path / "x.mp4")])
+    assert isinstance(run.exception, FormatError), run.exception  # was PIL's traceback
+    assert run.exception.path == str(source / "000002.png")
+    assert not (tmp_path / "x.mp4").exists()
