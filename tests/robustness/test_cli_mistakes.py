@@ -98,3 +98,18 @@ def test_video_train_steps_help_states_the_presets_steps(cli: Cli) -> None:
     assert stated, out
     numbers = {int(n) for n in re.findall(r"\b\d{2,}\b", stated.group(1))}
     assert numbers == steps, f"--steps help says {numbers}, the presets train {steps} steps"
+
+
+@pytest.mark.parametrize(("option", "kind", "why"), [("--plots", "file", "is a file"),
+                                                      ("--json", "folder", "is a directory")])
+def test_kitti_object_eval_with_an_output_of_the_wrong_kind_exits_2_before_evaluating(
+        object_root: Path, tmp_path: Path, cli: Cli, option: str, kind: str, why: str) -> None:
+    (tmp_path / "det").mkdir()
+    target = tmp_path / "taken"
+    target.mkdir() if kind == "folder" else target.write_text("keep")
+    code, out, err = cli(["eval", "kitti-object", "--gt", str(object_root), "--det",
+                          str(tmp_path / "det"), option, str(target)])
+    # It was FileExistsError / IsADirectoryError after the evaluation had run.
+    assert code == 2 and option in err and why in err, err
+    assert out == ""
+    assert target.is_dir() if kind == "folder" else target.read_text() == "keep"
