@@ -113,3 +113,8 @@ def test_kitti_object_eval_with_an_output_of_the_wrong_kind_exits_2_before_evalu
     assert code == 2 and option in err and why in err, err
     assert out == ""
     assert target.is_dir() if kind == "folder" else target.read_text() == "keep"
+
+
+def test_bench_detect_with_no_preset_named_is_refused_before_timing_the_peers(cli: Cli) -> None:
+    code, _, err = cli(["bench", "detect", "--presets", " , "], deadline_s=10)
+    assert code == 2 and "--presets: no preset named" in err, err

@@ -4,6 +4,8 @@ from __future__ import annotations
 
 import click
 
+from roadsight.core.errors import RoadsightError
+
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
 
 
@@ -37,6 +39,8 @@ def command(presets: str, repeats: int, threads: int, int8: bool, calib: str | N
 
     names = (sorted(p.stem for p in PRESET_DIR.glob("*.yaml")) if presets == "all"
              else [p.strip() for p in presets.split(",") if p.strip()])
+    if not names:
+        raise RoadsightError(f"--presets: no preset named in {presets!r} (or 'all')")
     if calib:
         from roadsight.detect.predict import image_sources, read_any_image
 
