@@ -81,10 +81,11 @@ def test_eval_kitti_tracking_scores_other_trackers_files_like_ours(
         tmp_path: Path, tracking_gt: tuple[Path, Path], unused: str, capsys) -> None:
     gt, seqmap = tracking_gt
     scores = {}
-    for name, fields in (("ours", "0 0"), ("theirs", unused)):
+    for name, fields, line_end in (("ours", "0 0", "\n"), ("theirs", unused, "  \r\n")):
         res = tmp_path / name
         res.mkdir()
-        (res / "0000.txt").write_text(_rows(7, fields, score="1.5e0"))
+        (res / "0000.txt").write_bytes(
+            _rows(7, fields, score="1.5e0").replace("\n", line_end).encode())
         code, _, err = _run(["eval", "kitti-tracking", "--gt", str(gt), "--res", str(res),
                              "--seqmap", str(seqmap), "--classes", "car",
                              "--json", str(tmp_path / f"{name}.json")], capsys)
