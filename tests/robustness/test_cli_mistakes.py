@@ -118,3 +118,21 @@ def test_kitti_object_eval_with_an_output_of_the_wrong_kind_exits_2_before_evalu
 def test_bench_detect_with_no_preset_named_is_refused_before_timing_the_peers(cli: Cli) -> None:
     code, _, err = cli(["bench", "detect", "--presets", " , "], deadline_s=10)
     assert code == 2 and "--presets: no preset named" in err, err
+
+
+def test_track_run_and_perturb_refuse_to_write_over_their_input(tmp_path: Path,
+                                                                cli: Cli) -> None:
+    labels = tmp_path / "label_02"
+    labels.mkdir()
+    row = "0 0 Car 0 0 -1.5 10 20 110 80 1.5 1.6 3.9 1.0 1.7 20.0 -1.57"
+    (labels / "0000.txt").write_text(row + "\n")
+    code, _, err = cli(["track", "perturb", "--gt", str(tmp_path), "--out", str(labels)])
+    assert code == 2 and "would overwrite the ground truth" in err, err
+    assert (labels / "0000.txt").read_text() == row + "\n"
+    det = tmp_path / "det"
+    det.mkdir()
+    (det / "0000.txt").write_text(row.replace(" 0 Car", " -1 Car") + " 0.9\n")
+    before = (det / "0000.txt").read_text()
+    code, _, err = cli(["track", "run", "--det", str(det), "--out", str(tmp_path / "." / "det")])
+    assert code == 2 and "would overwrite the detections" in err, err
+    assert (det / "0000.txt").read_text() == before

@@ -115,6 +115,9 @@ def perturb(gt_dir: Path, out_dir: Path, seqmap: Path | None, drop: float, jitte
              else sorted(p.stem for p in label_dir.glob("*.txt")))
     if not names:
         raise RoadsightError(f"no label files in {label_dir}")
+    if out_dir.resolve() == label_dir.resolve():
+        raise RoadsightError(f"{out_dir}: the output folder is the label folder; the "
+                             "detections would overwrite the ground truth")
     config = PerturbConfig(drop_rate=drop, jitter=jitter, false_positive_rate=false_positives)
     for name in names:
         labels = read_tracking_labels(label_dir / f"{name}.txt")

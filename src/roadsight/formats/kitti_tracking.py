@@ -55,7 +55,8 @@ class TrackingLabels:
 
     ``frame`` (N,) int64 0-based; ``track_id`` (N,) int64, -1 = DontCare / no identity;
     ``type`` (N,) '<U14' KITTI tracking spelling; ``truncated`` (N,) int64 level 0/1/2
-    (-1 on DontCare rows); ``occluded`` (N,) int64 0..3 (-1 on DontCare rows); ``alpha``
+    (-1 on DontCare rows, and on result rows that give no level); ``occluded`` (N,) int64
+    0..3 (-1 likewise); ``alpha``
     (N,); ``bbox`` (N, 4) x1 y1 x2 y2 pixels; ``dimensions`` (N, 3) h w l metres;
     ``location`` (N, 3) x y z camera coordinates; ``rotation_y`` (N,); ``score`` (N,) for
     result files, ``None`` for labels. Floats are float64.

@@ -91,6 +91,9 @@ def track_folder(det_dir: str | Path, out_dir: str | Path, tracker: OnlineTracke
     det_dir, out_dir = Path(det_dir), Path(out_dir)
     if not det_dir.is_dir():
         raise RoadsightError(f"{det_dir}: no such folder (expected detection files SSSS.txt)")
+    if out_dir.resolve() == det_dir.resolve():
+        raise RoadsightError(f"{out_dir}: the output folder is the detection folder; the tracks "
+                             "would overwrite the detections")
     if seqmap is not None:
         plan = [(e.name, e.n_frames) for e in read_seqmap(seqmap)]
     else:
