@@ -83,6 +83,12 @@ def _argv_for(params: dict[click.Parameter, str]) -> list[str]:
     return argv
 
 
+def _output_name(param: click.Parameter) -> str:
+    """A name the output parameter accepts (with its suffix, where it requires one)."""
+    suffixes = getattr(param.type, "suffixes", ())
+    return f"out-{param.name}{suffixes[0] if suffixes else ''}"
+
+
 def _existing_inputs(command: click.Command, folder: Path) -> dict[click.Parameter, str]:
     """Every input path given something that exists (a folder, or an empty file where the
     parameter wants a file), every required output a path in ``folder``."""
@@ -99,7 +105,7 @@ def _existing_inputs(command: click.Command, folder: Path) -> dict[click.Paramet
         given[param] = str(target)
     for param in outputs:
         if param.required:
-            given[param] = str(folder / f"out-{param.name}")
+            given[param] = str(folder / _output_name(param))
     return given
 
 
@@ -150,7 +156,7 @@ def test_missing_inputs_exit_2_naming_the_path_and_write_no_output(
         cli: Cli) -> None:
     inputs, outputs = _path_params(command)
     given = {param: str(tmp_path / "nowhere" / f"missing-{param.name}") for param in inputs}
-    given.update({param: str(tmp_path / f"out-{param.name}") for param in outputs})
+    given.update({param: str(tmp_path / _output_name(param)) for param in outputs})
     code, _, err = cli([*path, *_argv_for(given)])
     assert code == 2, err
     assert "missing-" in _error_line(err), "the error should name the missing input"
@@ -199,7 +205,7 @@ def test_an_impossible_count_or_share_exits_2_before_any_work(
         path: tuple[str, ...], command: click.Command, param: click.Option, value: str,
         within_s: int, tmp_path: Path, cli: Cli) -> None:
     _, outputs = _path_params(command)
-    given = {p: str(tmp_path / f"out-{p.name}") for p in outputs}
+    given = {p: str(tmp_path / _output_name(p)) for p in outputs}
     code, _, err = cli([*path, *_argv_for(given), param.opts[0], value],
                        deadline_s=within_s)
     assert code == 2, f"exit {code}: {err[-500:]}"
