@@ -50,21 +50,28 @@ def test_perfect_detections_keep_identities_through_a_crossing(name: str) -> Non
     assert all(len(t) == 2 for t in outputs[3:])
 
 
-def test_sort_reports_a_track_only_from_its_third_hit() -> None:
+def test_sort_reports_every_track_in_warm_up_later_ones_from_their_fourth_detection() -> None:
     tracker = SortTracker()
-    reported = [len(tracker.update(*_frame(_box(100 + 5 * t)))) for t in range(5)]
-    assert reported == [0, 0, 1, 1, 1]
+    reported = []
+    for t in range(9):
+        frame = _frame(_box(100 + 5 * t), _box(600 + 5 * t)) if t >= 4 else \
+            _frame(_box(100 + 5 * t))
+        reported.append(sorted(tracker.update(*frame).track_id.tolist()))
+    # frames 0-2 are the reference's warm-up (frame_count <= min_hits): reported at once
+    assert reported[:4] == [[0], [0], [0], [0]]
+    # the car born at frame 4 has hit_streak 0, then 1, 2, 3: reported from frame 7
+    assert reported[4:] == [[0], [0], [0], [0, 1], [0, 1]]
 
 
-def test_sort_track_dies_after_one_missed_frame() -> None:
+def test_sort_track_dies_at_its_second_missed_frame() -> None:
     tracker = SortTracker()
     ids = []
-    for t in range(8):
-        frame = _frame() if t == 4 else _frame(_box(100 + 5 * t))
+    for t in range(12):
+        frame = _frame() if t in (4, 5) else _frame(_box(100 + 5 * t))
         ids.append(tracker.update(*frame).track_id.tolist())
-    assert ids[3] == [0] and ids[4] == []
-    # the object comes back as a new track that must earn its three hits again
-    assert ids[5] == [] and ids[6] == [] and ids[7] == [1]
+    assert ids[3] == [0] and ids[4] == [] and ids[5] == []
+    # the object comes back as a new track that must earn its three matches after its birth
+    assert ids[6:10] == [[], [], [], [1]]
 
 
 def test_sort_iou_gate_is_point_three() -> None:
@@ -72,7 +79,9 @@ def test_sort_iou_gate_is_point_three() -> None:
     def second_id(x: float) -> list[int]:
         tracker = SortTracker(SortConfig(min_hits=1))
         tracker.update(*_frame(_box(100)))
-        return tracker.update(*_frame(_box(x))).track_id.tolist()
+        tracker.update(*_frame(_box(x)))
+        # the track holding this frame's detection (a newborn one is not reported yet)
+        return tracker.tracks.track_id[tracker.tracks.detection >= 0].tolist()
 
     # the first prediction stands still (no velocity yet), so IoU is with the first box
     assert iou_matrix(_box(100)[None], _box(138)[None])[0, 0] == pytest.approx(42 / 118)
@@ -84,8 +93,12 @@ def test_sort_iou_gate_is_point_three() -> None:
 def test_tracks_never_switch_class() -> None:
     tracker = SortTracker(SortConfig(min_hits=1))
     tracker.update(*_frame(_box(100)))
-    out = tracker.update(*_frame(_box(101), classes=["Pedestrian"]))
-    assert out.track_id.tolist() == [1] and out.classes.tolist() == ["Pedestrian"]
+    tracker.update(*_frame(_box(101), classes=["Pedestrian"]))
+    held = tracker.tracks.detection >= 0
+    # the pedestrian is a new track (id 1), not the car's track taking a new class
+    assert tracker.tracks.track_id[held].tolist() == [1]
+    assert tracker.tracks.cls[held].tolist() == ["Pedestrian"]
+    assert tracker.tracks.cls[tracker.tracks.track_id == 0].tolist() == ["Car"]
 
 
 def test_low_score_detection_keeps_a_track_alive_but_never_starts_one() -> None:

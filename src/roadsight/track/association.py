@@ -48,8 +48,8 @@ def assign(similarity: np.ndarray, min_similarity: float) -> Assignment:
     """Hungarian assignment maximising total similarity; pairs below the gate are dropped.
 
     Pairs under ``min_similarity`` are set to zero *before* solving, so the solver never trades
-    a good pair for a gated one (SORT solves first and filters after; gating first is the
-    cleaner rule and gives the same answer whenever no gated pair is worth taking). When no
+    a good pair for a gated one (the reference SORT solves first and filters after, see
+    ``assign_sort_reference``; gating first is the cleaner rule, used by our tracker). When no
     pair passes the gate there is nothing to solve.
     """
     n_tracks, n_dets = similarity.shape
@@ -59,11 +59,38 @@ def assign(similarity: np.ndarray, min_similarity: float) -> Assignment:
         return Assignment(none, none, np.arange(n_tracks), np.arange(n_dets))
     rows, cols = linear_sum_assignment(gated, maximize=True)
     keep = gated[rows, cols] > 0
-    rows, cols = rows[keep], cols[keep]
+    return _assignment(rows[keep], cols[keep], n_tracks, n_dets)
+
+
+def assign_sort_reference(similarity: np.ndarray, min_similarity: float) -> Assignment:
+    """The reference SORT's association: solve on the raw IoU, then drop pairs under the gate.
+
+    ``associate_detections_to_trackers`` in abewley/sort: when every track and every detection
+    has at most one partner strictly above the gate, those pairs are the answer; otherwise the
+    Hungarian solver maximises the total IoU over *all* pairs, and any chosen pair under the
+    gate is then unmatched. Unlike ``assign``, a sub-gate pair can win the solve and so
+    leave a good pair unmatched; the SORT baseline keeps that behaviour on purpose.
+    """
+    n_tracks, n_dets = similarity.shape
+    if n_tracks == 0 or n_dets == 0:
+        none = np.zeros(0, np.int64)
+        return Assignment(none, none, np.arange(n_tracks), np.arange(n_dets))
+    above = similarity > min_similarity
+    if above.sum(axis=0).max() <= 1 and above.sum(axis=1).max() <= 1:
+        rows, cols = np.nonzero(above)
+    else:
+        rows, cols = linear_sum_assignment(similarity, maximize=True)
+    keep = similarity[rows, cols] >= min_similarity
+    return _assignment(rows[keep], cols[keep], n_tracks, n_dets)
+
+
+def _assignment(rows: np.ndarray, cols: np.ndarray, n_tracks: int, n_dets: int) -> Assignment:
+    """The matched pairs and, in index order, the rows and columns left free."""
     free_tracks, free_dets = np.ones(n_tracks, bool), np.ones(n_dets, bool)
     free_tracks[rows] = False
     free_dets[cols] = False
-    return Assignment(rows, cols, np.flatnonzero(free_tracks), np.flatnonzero(free_dets))
+    return Assignment(rows.astype(np.int64), cols.astype(np.int64),
+                      np.flatnonzero(free_tracks), np.flatnonzero(free_dets))
 
 
 def class_gated_iou(track_boxes: np.ndarray, track_classes: np.ndarray,

@@ -52,14 +52,18 @@ class TrackTable:
     @classmethod
     def births(cls, boxes: np.ndarray, scores: np.ndarray, classes: np.ndarray,
                mean: np.ndarray, cov: np.ndarray, *, first_id: int, frame: int,
-               detection: np.ndarray, confirmed: bool) -> TrackTable:
-        """New tracks for detections ``boxes``, ids counting up from ``first_id``."""
+               detection: np.ndarray, confirmed: bool, hit_streak: int = 1) -> TrackTable:
+        """New tracks for detections ``boxes``, ids counting up from ``first_id``.
+
+        ``hit_streak``: what the birth detection counts for (1 for ours; the reference SORT
+        counts only later matches, so it starts its tracks at 0).
+        """
         n = len(boxes)
         return cls(
             track_id=np.arange(first_id, first_id + n, dtype=np.int64), cls=classes,
             mean=mean, cov=cov, score=scores.astype(np.float64),
             detection=detection.astype(np.int64),
-            hit_streak=np.ones(n, np.int64), misses=np.zeros(n, np.int64),
+            hit_streak=np.full(n, hit_streak, np.int64), misses=np.zeros(n, np.int64),
             confirmed=np.full(n, confirmed), last_box=boxes, last_frame=np.full(n, frame),
             snapshot_mean=mean.copy(), snapshot_cov=cov.copy(),
         )
@@ -122,14 +126,14 @@ class TableTracker:
         self._next_id = 0
 
     def _start_tracks(self, boxes: np.ndarray, scores: np.ndarray, classes: np.ndarray,
-                      detection: np.ndarray, confirmed: bool) -> None:
+                      detection: np.ndarray, confirmed: bool, hit_streak: int = 1) -> None:
         """Append one new track per detection (ids in detection order)."""
         if not len(boxes):
             return
         mean, cov = self.motion.initiate(boxes)
         self.tracks = self.tracks.extend(TrackTable.births(
             boxes, scores, classes, mean, cov, first_id=self._next_id, frame=self.frame,
-            detection=detection, confirmed=confirmed))
+            detection=detection, confirmed=confirmed, hit_streak=hit_streak))
         self._next_id += len(boxes)
 
     def _report(self, rows: np.ndarray, class_dtype: np.dtype) -> FrameTracks:
