@@ -44,3 +44,22 @@ def test_gallery_draws_files_and_counts(tmp_path) -> None:
     assert counts["Car"] == {"false_positive": 1, "poor_localization": 1, "confusion": 1,
                              "missed": 2}
     assert len(list((tmp_path / "Car").glob("*.png"))) == 5
+
+
+def test_a_class_with_ground_truth_but_no_detection_gets_a_gallery_of_misses(tmp_path) -> None:
+    from roadsight.detect.gallery import gallery_thresholds
+    from roadsight.metrics.kitti_object import evaluate_arrays
+
+    # every detection is a Car: the devkit does not evaluate Pedestrian at all
+    result = evaluate_arrays([GT], [DET], ["Car", "Pedestrian", "Cyclist"])
+    assert "Pedestrian" not in result.classes
+    thresholds = gallery_thresholds(result, ["Car", "Pedestrian", "Cyclist"], [GT])
+    # Cyclist has neither ground truth nor detections: nothing to draw
+    assert sorted(thresholds) == ["Car", "Pedestrian"]
+    assert thresholds["Car"] == result.classes["Car"]["moderate"].score_threshold
+    assert thresholds["Pedestrian"] == 0.5
+    counts = write_gallery(tmp_path, [GT], [DET], lambda i: np.zeros((100, 1100, 3), np.uint8),
+                           thresholds)
+    assert counts["Pedestrian"] == {"false_positive": 0, "poor_localization": 0,
+                                    "confusion": 0, "missed": 1}
+    assert [p.name for p in (tmp_path / "Pedestrian").glob("*.png")] == ["missed_00.png"]

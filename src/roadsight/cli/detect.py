@@ -171,17 +171,13 @@ def val(model_path: str, data: str, split: str, limit: int, out: str | None,
     click.echo(f"{len(rows)} frames of {data} ({chosen}), model {model_path}, input {w}x{h}")
     click.echo(result.table())
     if out:
-        from roadsight.detect.gallery import write_gallery
+        from roadsight.detect.gallery import gallery_thresholds, write_gallery
 
         for i, labels in enumerate(rows):
             write_results(Path(out) / "data" / f"{frames.frame_ids[i]}.txt", labels)
-        # None: no detection was kept for the class; a threshold of 0.0 is a real one.
-        thresholds = {name: 0.5 if cells["moderate"].score_threshold is None
-                      else cells["moderate"].score_threshold
-                      for name, cells in result.classes.items()}
-        counts = write_gallery(Path(out) / "gallery", [frames.labels(i) for i in
-                                                       range(len(rows))], rows, frames.image,
-                               thresholds)
+        gt = [frames.labels(i) for i in range(len(rows))]
+        thresholds = gallery_thresholds(result, predictor.classes, gt)
+        counts = write_gallery(Path(out) / "gallery", gt, rows, frames.image, thresholds)
         for name, kinds in counts.items():
             click.echo(f"errors {name} (score >= {thresholds[name]:.2f}): "
                        + ", ".join(f"{kind} {n}" for kind, n in kinds.items()))

@@ -24,6 +24,7 @@ from PIL import Image, ImageDraw
 
 from roadsight.detect.draw import save_png
 from roadsight.formats.kitti_object import ObjectLabels
+from roadsight.metrics.kitti_object_result import KittiObjectResult
 
 KINDS = ("false_positive", "poor_localization", "confusion", "missed")
 CLASS_IOU = {"Car": 0.7}
@@ -92,6 +93,26 @@ def find_errors(gt: Sequence[ObjectLabels], det: Sequence[ObjectLabels], name: s
         for box in mine_gt[_moderate(g[g.type == name]) & ~found]:
             cases.append(ErrorCase("missed", f, box, box, float(box[3] - box[1])))
     return cases
+
+
+def gallery_thresholds(result: KittiObjectResult, classes: Sequence[str],
+                       gt: Sequence[ObjectLabels], default: float = 0.5) -> dict[str, float]:
+    """The score threshold to draw each class's gallery at, for every class with ground truth.
+
+    The devkit evaluates only classes with at least one detection, so ``result.classes`` misses
+    exactly the class a user most needs to see: one the model never detects. Such a class, and
+    one whose Moderate cell has no operating point, gets ``default``; with no detections every
+    Moderate object is then drawn as missed. A threshold of 0.0 is a real one and is kept.
+    """
+    present = {name for labels in gt for name in labels.type.tolist()}
+    thresholds = {}
+    for name in classes:
+        if name not in present and name not in result.classes:
+            continue
+        cell = result.classes.get(name, {}).get("moderate")
+        thresholds[name] = default if cell is None or cell.score_threshold is None \
+            else cell.score_threshold
+    return thresholds
 
 
 def write_gallery(out: str | Path, gt: Sequence[ObjectLabels], det: Sequence[ObjectLabels],
