@@ -88,3 +88,70 @@ def test_trackeval_scores_labels_as_tracks_perfect(tracking_root, tmp_path):
     result = evaluate_kitti_tracking(out, tmp_path, root.seqmap_path("training_minus_val"),
                                      classes=("car",))
     assert result.classes["car"]["HOTA"] == pytest.approx(100.0)
+
+
+def _follow(seed: int, sequence: int, frames: int, camera: Camera):
+    """Step a world; yield (t, world, raster, drawn agents, labelled objects) per frame."""
+    from roadsight.synth.labels import frame_labels
+    from roadsight.synth.tracking_set import TrackingWorld
+
+    world = TrackingWorld(seed, sequence, frames, camera)
+    for t in range(frames):
+        if t:
+            world.advance()
+        pose, s = world.ego_pose()
+        frame, drawn = world.scene.render(camera, pose, s, np.random.default_rng([t]),
+                                          image=False)
+        objects, _ = frame_labels(frame.raster, drawn, world.scene, camera, pose)
+        yield t, world, frame.raster, drawn, objects
+
+
+def test_a_turning_car_rotates_in_view_and_its_box_holds_its_rendered_silhouette():
+    from roadsight.synth.raster import BACKGROUND
+
+    camera = Camera.kitti(414, 125)
+    rotations: dict[int, list[float]] = {}
+    for _, world, raster, drawn, objects in _follow(0, 4, 80, camera):
+        for o in objects:
+            if world.motions[o.track_id].turn is None and o.track_id not in rotations:
+                continue  # a car that turned and parked keeps its entry (turn set to None)
+            layer = drawn.index(o.agent)
+            face = raster.face
+            mine = (face != BACKGROUND) & (raster.face_obj[np.maximum(face, 0)] == layer)
+            rows, cols = np.nonzero(mine)
+            x1, y1, x2, y2 = o.box
+            # every visible pixel of the turning car lies inside its (amodal) label box
+            assert cols.min() >= x1 and cols.max() <= x2 and rows.min() >= y1 \
+                and rows.max() <= y2
+            rotations.setdefault(o.track_id, []).append(o.rotation_y)
+    swing = {tid: float(np.abs(np.angle(np.exp(1j * (np.asarray(r) - r[0])))).max())
+             for tid, r in rotations.items()}
+    # a car swung round by over a third of its quarter turn while it was labelled
+    assert max(swing.values()) > 0.6, swing
+
+
+def test_some_pedestrians_stop_and_walk_back():
+    from roadsight.synth.tracking_set import DT, TrackingWorld
+
+    world = TrackingWorld(0, 4, 80, Camera.kitti(414, 125))
+    stopper = next(i for i, m in enumerate(world.motions) if m.stop is not None
+                   and m.stop.turns_back and m.stop.at + m.stop.duration < 7.0)
+    stop = world.motions[stopper].stop
+    agent = world.scene.agents[stopper]
+    track = []
+    for _ in range(79):
+        world.advance()
+        track.append((world.t * DT, agent.X, agent.Z, agent.psi))
+    track = np.asarray(track)
+    during = track[(track[:, 0] > stop.at + 0.05) & (track[:, 0] < stop.at + stop.duration)]
+    assert np.ptp(during[:, 1]) == 0 and np.ptp(during[:, 2]) == 0  # stands still
+    before = track[track[:, 0] < stop.at][-1]
+    after = track[track[:, 0] > stop.at + stop.duration + 0.5][0]
+    heading_change = np.angle(np.exp(1j * (after[3] - before[3])))
+    assert abs(abs(heading_change) - np.pi) < 0.2  # faces the other way
+    # and walks back: its next step goes the opposite way of its last one
+    i_before = int(np.flatnonzero(track[:, 0] < stop.at)[-1])
+    i_after = int(np.flatnonzero(track[:, 0] > stop.at + stop.duration + 0.5)[0])
+    step_before = track[i_before, 1:3] - track[i_before - 1, 1:3]
+    step_after = track[i_after + 1, 1:3] - track[i_after, 1:3]
+    assert step_before @ step_after < 0

@@ -2,12 +2,16 @@
 
 Every road user keeps its identity (track id) for the whole sequence. Parked cars stand still;
 cars drive in their lanes (some overtake the ego car and enter the view from the side, some
-change lanes on multi-lane roads, the oncoming ones come towards it); pedestrians walk along
-the sidewalks or cross the street, cyclists ride at the road edge. Objects enter and leave
-the view and pass behind each other — what trackers and temporal detectors have to cope with.
-Frames are 0.1 s apart (KITTI's 10 Hz).
+change lanes on multi-lane roads, the oncoming ones come towards it, and some in the outer
+lanes slow down and turn off the road, rotating in view); pedestrians walk along the sidewalks
+or cross the street, and some stop for a while and then walk on or turn back; cyclists ride at
+the road edge. Objects enter and leave the view, pass behind each other and change their
+aspect — what trackers and temporal detectors have to cope with. Frames are 0.1 s apart
+(KITTI's 10 Hz).
 
-Sequence ``k`` of seed ``s`` is drawn from ``default_rng([s, k])``, independent of the others.
+Sequence ``k`` of seed ``s`` is drawn from ``default_rng([s, k])``, independent of the others;
+the turns and stops come from a second generator, ``default_rng([s, k, 1])``, so adding them
+left every other road user's path as it was.
 """
 
 from __future__ import annotations
@@ -32,7 +36,7 @@ from roadsight.synth.labels import LabelledObject, frame_labels
 from roadsight.synth.layout import add_scenery, add_traffic, sample_road, sample_section
 from roadsight.synth.look import sample_look
 from roadsight.synth.png import write_png
-from roadsight.synth.road import CameraPose
+from roadsight.synth.road import CameraPose, CrossSection
 from roadsight.synth.scene import Agent, Scene
 
 DT = 0.1  # seconds between frames (KITTI records at 10 Hz)
@@ -49,6 +53,102 @@ class Motion:
     speed_u: float
     heading_offset: float  # added to the road heading (pi: oncoming, +-pi/2: crossing)
     target_u: float | None = None  # lane change in progress: the lateral offset it steers to
+    turn: Turn | None = None  # a car that will turn off the road
+    stop: Stop | None = None  # a pedestrian that will stop (and maybe turn back)
+
+
+@dataclass
+class Turn:
+    """A car's quarter turn off the road, to its right, starting at road position ``at_s``.
+
+    On the arc the car drives at ``speed`` (m/s) with yaw rate ``speed / radius``: its heading
+    offset (and so its velocity in road coordinates, (cos, sin) of the offset) swings by pi/2,
+    after which it drives straight on, away from the road.
+    """
+
+    at_s: float
+    radius: float
+    speed: float
+    turned: float = 0.0  # how much of the pi/2 it has turned so far
+    heading: float | None = None  # its heading offset when the turn began (None: not yet)
+
+
+@dataclass
+class Stop:
+    """A pedestrian standing still from time ``at`` for ``duration`` seconds.
+
+    A pedestrian who ``turns_back`` rotates on the spot over the last half second of the stop
+    and then walks the other way.
+    """
+
+    at: float
+    duration: float
+    turns_back: bool
+    walk_speed: float = 0.0  # the along-road speed to resume with
+
+
+TURN_GAP = 25.0  # m: a car in the ego lane turns only this far ahead (else it would be hit)
+TURN_SECONDS = 0.5  # a pedestrian's turn on the spot
+DRIVEWAY = 6.0  # m past the curb where a car that turned off parks
+
+
+def _plan_manoeuvre(agent: Agent, m: Motion, scene: Scene, frames: int, ego_speed: float,
+                    rng: np.random.Generator) -> None:
+    """Give some moving road users a turn (cars) or a stop (pedestrians) within the sequence.
+
+    A car's turn is placed where the ego camera will see it: the car starts turning at a time
+    when it is 12-45 m ahead of the ego car, and early enough to finish in the sequence.
+    """
+    sec = scene.road.section
+    duration = frames * DT
+    if agent.cls in ("Car", "Van", "Truck") and m.speed_s != 0 and m.target_u is None:
+        outer = (m.speed_s > 0 and m.u > (sec.lanes_right - 1) * sec.lane_width) or \
+                (m.speed_s < 0 and m.u < -(sec.lanes_left - 1) * sec.lane_width)
+        ahead = float(rng.uniform(12.0, 45.0))
+        closing = m.speed_s - ego_speed  # how fast its distance ahead of the ego car grows
+        when = (ahead - m.s) / closing if abs(closing) > 0.3 else -1.0
+        if outer and 0.3 <= when <= duration - 2.5 and rng.random() < 0.5:
+            m.turn = Turn(at_s=m.s + m.speed_s * when, radius=float(rng.uniform(6.0, 10.0)),
+                          speed=float(min(abs(m.speed_s), rng.uniform(3.5, 6.0))))
+    elif agent.cls == "Pedestrian" and m.speed_s != 0 and m.speed_u == 0 and rng.random() < 0.35:
+        m.stop = Stop(at=float(rng.uniform(0.1, 0.5) * duration),
+                      duration=float(rng.uniform(1.0, 3.0)), turns_back=bool(rng.random() < 0.5))
+
+
+def _steer(m: Motion, ego_s: float, ego_u: float, section: CrossSection, t: float) -> None:
+    """Update a turning car's or stopping pedestrian's velocity and heading for time ``t``."""
+    lane_width = section.lane_width
+    curb = section.road_edge(1 if m.u > 0 else -1)
+    turn = m.turn
+    if turn is not None and turn.turned < np.pi / 2:
+        if turn.turned == 0.0:
+            reached = (m.s - turn.at_s) * np.sign(m.speed_s) >= 0
+            clear = abs(m.u - ego_u) >= lane_width / 2 or m.s - ego_s > TURN_GAP
+            if reached and clear:
+                turn.heading = m.heading_offset  # 0 along the road, pi oncoming
+        if turn.heading is not None:
+            # A right turn adds to the heading offset in road coordinates (u points right).
+            turn.turned += min(turn.speed / turn.radius * DT, np.pi / 2 - turn.turned)
+            m.heading_offset = float(turn.heading + turn.turned)
+            m.speed_s = turn.speed * float(np.cos(m.heading_offset))
+            m.speed_u = turn.speed * float(np.sin(m.heading_offset))
+    elif turn is not None and abs(m.u) > curb + DRIVEWAY:
+        m.speed_s = m.speed_u = 0.0  # turned into a driveway and parked there
+        m.turn = None
+    if m.stop is not None:
+        stop = m.stop
+        if stop.at <= t < stop.at + stop.duration:
+            if m.speed_s:
+                stop.walk_speed, m.speed_s = m.speed_s, 0.0
+            into_turn = t - (stop.at + stop.duration - TURN_SECONDS)
+            if stop.turns_back and into_turn >= 0:
+                forward = 0.0 if stop.walk_speed > 0 else np.pi
+                m.heading_offset = float(forward + np.pi * min(1.0, (into_turn + DT)
+                                                                / TURN_SECONDS))
+        elif t >= stop.at + stop.duration and stop.walk_speed:
+            m.speed_s = -stop.walk_speed if stop.turns_back else stop.walk_speed
+            m.heading_offset = 0.0 if m.speed_s > 0 else np.pi
+            m.stop = None
 
 
 def _motion_for(agent: Agent, scene: Scene, ego_speed: float, rng: np.random.Generator
@@ -114,6 +214,9 @@ class TrackingWorld:
             agent.track_id = track_id
         self.motions = [_motion_for(a, self.scene, self.ego_speed, rng)
                         for a in self.scene.agents]
+        manoeuvres = np.random.default_rng([seed, sequence, 1])
+        for agent, motion in zip(self.scene.agents, self.motions, strict=True):
+            _plan_manoeuvre(agent, motion, self.scene, frames, self.ego_speed, manoeuvres)
         self.wobble = (float(rng.uniform(0.05, 0.25)), float(rng.uniform(0.05, 0.2)),
                        float(rng.uniform(0, 2 * np.pi)))
         self.t = 0
@@ -132,10 +235,16 @@ class TrackingWorld:
         road = self.scene.road
         ego_s = self.t * DT * self.ego_speed
         for agent, m in zip(self.scene.agents, self.motions, strict=True):
+            _steer(m, ego_s, self.ego_u, road.section, self.t * DT)
             if m.speed_s == 0 and m.speed_u == 0:
+                if m.stop is not None:  # standing, maybe turning on the spot
+                    X, Z, psi = road.pose(m.s, m.u)
+                    agent.psi = float(psi + m.heading_offset)
                 continue
             same_lane = abs(m.u - self.ego_u) < road.section.lane_width / 2
-            if same_lane and m.speed_s > 0 and agent.cls not in ("Pedestrian", "Cyclist"):
+            turning = m.turn is not None and m.turn.turned > 0
+            if same_lane and m.speed_s > 0 and not turning and \
+                    agent.cls not in ("Pedestrian", "Cyclist"):
                 gap = m.s - ego_s
                 if 0 < gap < 12.0:  # do not let the ego car run into it
                     m.speed_s = max(m.speed_s, self.ego_speed)
@@ -148,7 +257,8 @@ class TrackingWorld:
             m.s += m.speed_s * DT
             m.u += m.speed_u * DT
             edge = road.section.road_edge(1 if m.speed_u > 0 else -1) + 1.5
-            if m.speed_u and abs(m.u) > edge:  # reached the far sidewalk: walk along it
+            if agent.cls == "Pedestrian" and m.speed_u and abs(m.u) > edge:
+                # a crossing pedestrian reached the far sidewalk: walk along it
                 m.speed_u, m.speed_s = 0.0, 1.2
                 m.heading_offset = 0.0
             X, Z, psi = road.pose(m.s, m.u)
