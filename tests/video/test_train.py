@@ -55,6 +55,51 @@ def test_cached_observations_give_the_same_loss_as_running_the_detector(
     torch.testing.assert_close(a["loss"], b["loss"], rtol=2e-3, atol=1e-4)  # float16 features
 
 
+def test_cached_views_hold_one_augmentation_per_clip_in_maps_and_boxes(
+        tiny_tracking: Path, tiny_detector_checkpoint: Path) -> None:
+    from roadsight.video.cache import view_seed
+
+    detector, _ = load_frozen_detector(tiny_detector_checkpoint)
+    model = TemporalDetector(detector, VideoModelConfig(variant="FD", top_k=16, hidden=16,
+                                                        feature_dim=8))
+    clips = TrackingClips(tiny_tracking, ["0000"], ["Car", "Pedestrian"], [128, 64], 3)
+    augment = AugmentConfig(flip=True, scale=[0.8, 1.2], translate=0.1)
+    cache = CandidateCache(model, clips, progress=False, views=3, augment=augment, seed=7)
+    for view in range(3):
+        steps, targets = cache.batch([1], views=[view])
+        # the cache holds what the detector sees on the clip augmented with the view's seed:
+        # its maps and candidate boxes, and the same transform's ground truth, frame by frame
+        images, direct_targets = clips.clip(1, view_seed(7, view), augment if view else None)
+        with torch.no_grad():
+            for t in range(3):
+                seen = model.observe(images[t:t + 1])
+                torch.testing.assert_close(steps[t].features, seen.features, rtol=1e-2,
+                                           atol=1e-2)  # stored as float16
+                torch.testing.assert_close(steps[t].boxes, seen.boxes)
+                torch.testing.assert_close(targets[0][t]["boxes"], direct_targets[t]["boxes"])
+        # one transform for the whole clip: the car's width stays put frame to frame
+        widths = [float(t["boxes"][0, 2] - t["boxes"][0, 0]) for t in targets[0]]
+        assert max(widths) - min(widths) < 0.5
+    plain = cache.batch([1], views=[0])[1][0][0]["boxes"]
+    assert not torch.allclose(cache.batch([1], views=[1])[1][0][0]["boxes"], plain)
+    batches = CachedClipBatches(cache, 2, seed=1)
+    assert batches.views(5) == batches.views(5)  # pure in the step: exact resume holds
+    assert {v for step in range(1, 30) for v in batches.views(step)} == {0, 1, 2}
+
+
+def test_more_than_one_cached_view_needs_an_augmentation(tiny_tracking: Path,
+                                                         tiny_detector_checkpoint: Path) -> None:
+    import pytest
+
+    from roadsight.core.errors import RoadsightError
+
+    detector, _ = load_frozen_detector(tiny_detector_checkpoint)
+    model = TemporalDetector(detector, VideoModelConfig(variant="D", top_k=16, hidden=16))
+    clips = TrackingClips(tiny_tracking, ["0000"], ["Car"], [128, 64], 3)
+    with pytest.raises(RoadsightError, match="needs data.augment"):
+        CandidateCache(model, clips, progress=False, views=2, augment=None)
+
+
 def test_convlstm_trains_through_the_frozen_head(tiny_tracking: Path,
                                                  tiny_detector_checkpoint: Path) -> None:
     detector, _ = load_frozen_detector(tiny_detector_checkpoint)

@@ -1,11 +1,18 @@
 """Frozen-detector observations cached once per frame: training the temporal part cheaply.
 
-With the detector frozen and no augmentation, a frame's candidates and tap features are a
-pure function of the image (``TemporalDetector.observe``), so running the detector again at
-every step of every epoch repeats the same work. Caching them makes a training step cost
-only the LSTM's forward and backward pass — on a CPU the difference between minutes and
-hours. The price is no augmentation (``data.cache_candidates: false`` trains on augmented
-clips through the detector instead). Features are stored as float16 to halve the memory.
+With the detector frozen, a frame's candidates and tap features are a pure function of the
+(augmented) image (``TemporalDetector.observe``), so running the detector again at every step
+of every epoch repeats the same work. Caching them makes a training step cost only the LSTM's
+forward and backward pass — on a CPU the difference between minutes and hours.
+
+Augmentation survives the cache as **views**: view 0 is the plain frame, view ``v >= 1`` is
+every frame augmented with one fixed transform (``data.augment`` drawn from the seed
+``view_seed(seed, v)``: the same scale, shift, flip and colour for every frame of every
+sequence). The detector runs once per frame and view, on the augmented image, so a cached
+view is exactly what the detector would see on that augmented clip — maps and boxes agree by
+construction. Each training clip picks one view for all its frames, so motion stays real
+motion. ``data.cache_candidates: false`` instead augments every clip afresh through the
+detector (slower, unlimited transforms). Features are stored as float16 to halve the memory.
 """
 
 from __future__ import annotations
@@ -13,13 +20,24 @@ from __future__ import annotations
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
 import torch
 from torch import Tensor
 from tqdm import tqdm
 
+from roadsight.core.errors import RoadsightError
+from roadsight.core.seeding import step_rng
 from roadsight.datasets.clips import TrackingClips
 from roadsight.datasets.epochs import epoch_indices
+from roadsight.datasets.transforms import AugmentConfig
 from roadsight.video.candidates import FrameCandidates
+
+
+def view_seed(seed: int, view: int) -> int | None:
+    """The augmentation seed of cached view ``view`` (None: view 0, the plain frame)."""
+    if view == 0:
+        return None
+    return int(np.random.default_rng([int(seed), int(view), 1]).integers(2**62))
 
 
 @dataclass(frozen=True)
@@ -31,37 +49,53 @@ class _Observation:
 
 
 class CandidateCache:
-    """Observations and targets of every frame of ``clips``' sequences (CPU tensors)."""
+    """Observations and targets of every frame of ``clips``' sequences in ``views`` views.
+
+    ``views=1`` caches the plain frames only; more views need ``augment`` (see the module
+    docstring). CPU tensors, keyed by (sequence, frame, view).
+    """
 
     def __init__(self, model, clips: TrackingClips, device: str = "cpu",
-                 progress: bool = True) -> None:
-        self.clips = clips
-        self.frames: dict[tuple[str, int], _Observation] = {}
+                 progress: bool = True, views: int = 1, augment: AugmentConfig | None = None,
+                 seed: int = 0) -> None:
+        if views < 1:
+            raise RoadsightError(f"data.cached_views must be at least 1, not {views}")
+        if views > 1 and augment is None:
+            raise RoadsightError("data.cached_views > 1 needs data.augment (the views are "
+                                 "augmented copies)")
+        self.clips, self.views = clips, views
+        self.frames: dict[tuple[str, int, int], _Observation] = {}
         self.stride, self.image_size = 0, (clips.height, clips.width)
-        wanted = sorted({(seq, start + t) for seq, start in clips.starts
-                         for t in range(clips.clip_length)})
+        wanted = sorted({(seq, start + t, v) for seq, start in clips.starts
+                         for t in range(clips.clip_length) for v in range(views)})
         model.eval().to(device)
         with torch.no_grad():
-            for seq, frame in tqdm(wanted, desc="cache detector outputs", disable=not progress,
-                                   leave=False):
-                sample = clips.sample(seq, frame, None, None)
+            for seq, frame, view in tqdm(wanted, desc="cache detector outputs",
+                                         disable=not progress, leave=False):
+                sample = clips.sample(seq, frame, view_seed(seed, view),
+                                      augment if view else None)
                 seen = model.observe(sample.image[None].to(device))
                 self.stride = seen.stride
-                self.frames[seq, frame] = _Observation(
+                self.frames[seq, frame, view] = _Observation(
                     boxes=seen.boxes[0].cpu(), scores=seen.scores[0].cpu(),
                     features=seen.features[0].to(torch.float16).cpu(),
                     target={"boxes": sample.boxes, "labels": sample.labels,
                             "ignore": sample.ignore})
 
     def batch(self, indices: Sequence[int], device: str = "cpu",
+              views: Sequence[int] | None = None,
               ) -> tuple[list[FrameCandidates], list[list[dict[str, Tensor]]]]:
-        """Per time step one batched observation, and targets[b][t], for clip ``indices``."""
+        """Per time step one batched observation, and targets[b][t], for clip ``indices``.
+
+        ``views[b]``: the cached view clip ``b`` is read in, for all its frames (default 0).
+        """
+        views = [0] * len(indices) if views is None else list(views)
         steps, targets = [], [[] for _ in indices]
         for t in range(self.clips.clip_length):
             picked = []
             for b, index in enumerate(indices):
                 seq, start = self.clips.starts[index]
-                picked.append(self.frames[seq, start + t])
+                picked.append(self.frames[seq, start + t, views[b]])
                 targets[b].append(picked[-1].target)
             steps.append(FrameCandidates(
                 boxes=torch.stack([o.boxes for o in picked]).to(device),
@@ -82,5 +116,11 @@ class CachedClipBatches:
     def indices(self, step: int) -> list[int]:
         return epoch_indices(len(self.cache.clips), self.batch_size, self.seed, step, stream=2)
 
+    def views(self, step: int) -> list[int]:
+        """The view of each clip of ``step`` (pure in (seed, step), like the clip choice)."""
+        rng = step_rng(self.seed, step, stream=3)
+        return [int(v) for v in rng.integers(self.cache.views, size=self.batch_size)]
+
     def __call__(self, step: int):
-        return self.cache.batch(self.indices(step))
+        indices = self.indices(step)
+        return self.cache.batch(indices, views=self.views(step)[:len(indices)])

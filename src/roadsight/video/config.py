@@ -33,7 +33,10 @@ class VideoDataConfig:
     train_split: str = "training_minus_val"
     val_split: str = "val"
     clip_length: int = 8
-    cache_candidates: bool = True   # detector outputs computed once (then no augmentation)
+    # Detector outputs computed once per frame and view (video.cache): view 0 plain, views
+    # 1.. each one fixed ``augment`` transform; every clip reads all its frames in one view.
+    cache_candidates: bool = True
+    cached_views: int = 4
     cache_mb: int = 1024
     augment: AugmentConfig = field(default_factory=AugmentConfig)
 

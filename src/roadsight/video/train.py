@@ -4,8 +4,8 @@ Each step takes a batch of clips (M consecutive frames, one augmentation per cli
 model over the clip from a zero state and back-propagates the mean per-frame loss through
 all M frames (truncated BPTT with window M). Slot variants use ``video.loss.SlotLoss``; the
 ConvLSTM variant trains with the detector's own loss (matcher + eq. 3.2-3.6) on its refined
-feature map. By default the frozen detector's outputs are computed once per frame and cached
-(``video.cache``; no augmentation then). The shared loop (``core.trainer.fit``) does
+feature map. By default the frozen detector's outputs are computed once per frame and
+augmented view and cached (``video.cache``). The shared loop (``core.trainer.fit``) does
 checkpoints, exact resume and logs.
 """
 
@@ -117,8 +117,9 @@ def train(config: VideoConfig, detector_path: str | Path, data: str | Path,
     clips = TrackingClips(data, list(train_seqs), m["classes"], m["input_size"],
                           config.data.clip_length, train_seqs, config.data.cache_mb)
     if config.data.cache_candidates:
-        batches = CachedClipBatches(CandidateCache(model, clips, device, progress),
-                                    config.optim.batch_size, config.seed)
+        cache = CandidateCache(model, clips, device, progress, views=config.data.cached_views,
+                               augment=config.data.augment, seed=config.seed)
+        batches = CachedClipBatches(cache, config.optim.batch_size, config.seed)
     else:
         batches = ClipBatches(clips, config.optim.batch_size, config.seed, config.data.augment)
     trainable = [p for p in model.parameters() if p.requires_grad]
