@@ -96,7 +96,7 @@ def test_more_than_one_cached_view_needs_an_augmentation(tiny_tracking: Path,
     detector, _ = load_frozen_detector(tiny_detector_checkpoint)
     model = TemporalDetector(detector, VideoModelConfig(variant="D", top_k=16, hidden=16))
     clips = TrackingClips(tiny_tracking, ["0000"], ["Car"], [128, 64], 3)
-    with pytest.raises(RoadsightError, match="needs data.augment"):
+    with pytest.raises(RoadsightError, match=r"needs data\.augment"):
         CandidateCache(model, clips, progress=False, views=2, augment=None)
 
 

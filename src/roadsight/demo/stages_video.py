@@ -1,11 +1,11 @@
 """Demo stage for chapter 4: train the temporal detector and compare it with Base (Table 4.1).
 
-The frozen still-image detector's candidates are cached once per training frame
-(``video.cache``), so the stage's cost is one detector pass over the training frames
-(~0.1 s CPU a frame at 624x192), the LSTM's steps (~0.3 s CPU a step for F&D at batch 4
-clips of 8 frames, 64 slots) and two streaming passes over the val sequences. Both rows are
-measured by the same online streaming evaluation as ``roadsight video val``. Measured on
-the demo's 4 x 60-frame data on a loaded 2-core machine: 447 s wall, 568 s CPU in all.
+The frozen still-image detector's candidates are cached once per training frame and augmented
+view (``video.cache``, ``data.cached_views``), so the stage's cost is one detector pass per
+view over the training frames (~0.1 s CPU a frame at 624x192), the LSTM's steps (~0.3 s CPU
+a step for F&D at batch 4 clips of 8 frames, 64 slots) and two streaming passes over the val
+sequences. Both rows are measured by the same online streaming evaluation as ``roadsight video
+val``.
 """
 
 from __future__ import annotations
@@ -88,6 +88,7 @@ def train_and_compare(folder: Path, tracking_root: Path, detector_ckpt: Path, se
     train_seqs = split_sequences(tracking_root, config.data.train_split)
     return {"variant": rows[1][0], "preset": PRESET, "steps": result.step,
             "clip_length": config.data.clip_length, "slots": config.model.top_k,
+            "cached_views": config.data.cached_views,
             "train_sequences": list(train_seqs), "train_frames": sum(train_seqs.values()),
             "val_sequences": list(val), "val_frames": frames,
             "train_seconds": round(train_s, 1), "checkpoint": str(result.last_path),
@@ -106,7 +107,9 @@ def report_section(report: Report, outcome) -> None:
                 f"its state following each object by IoU. Trained {summary['steps']} steps on "
                 f"clips of {summary['clip_length']} frames from {summary['train_frames']} "
                 f"frames of sequences {summary['train_sequences']} "
-                f"({summary['train_seconds']:.0f} s, detector candidates cached once); scored "
+                f"({summary['train_seconds']:.0f} s, detector candidates cached in "
+                f"{summary['cached_views']} views: the plain frames and fixed "
+                f"augmentations, one per clip); scored "
                 f"per frame on {summary['val_frames']} frames of the val sequences "
                 f"{summary['val_sequences']}; {summary['note']}.")
     report.table(summary["header"], summary["rows"],
