@@ -155,3 +155,16 @@ def test_some_pedestrians_stop_and_walk_back():
     step_before = track[i_before, 1:3] - track[i_before - 1, 1:3]
     step_after = track[i_after + 1, 1:3] - track[i_after, 1:3]
     assert step_before @ step_after < 0
+
+
+def test_val_split_size_can_be_chosen_and_is_checked_before_writing(tmp_path):
+    from roadsight.core.errors import RoadsightError
+    from roadsight.synth.tracking_set import split_sequences
+
+    names = [f"{k:04d}" for k in range(6)]
+    assert split_sequences(names) == {"training_minus_val": names[:5], "val": names[5:]}
+    assert split_sequences(names, 4) == {"training_minus_val": names[:2], "val": names[2:]}
+    with pytest.raises(RoadsightError, match="between 1 and 5"):
+        write_tracking_set(tmp_path / "t", sequences=6, frames=2, seed=0, camera=SMALL,
+                           val_sequences=6)
+    assert not (tmp_path / "t").exists()

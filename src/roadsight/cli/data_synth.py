@@ -55,14 +55,18 @@ def object_command(out: Path, frames: int, seed: int, workers: int, width: int |
 @click.option("--workers", type=_COUNT, default=1, show_default=True, help=_WORKERS_HELP)
 @click.option("--width", type=_COUNT, default=None, help="Image width in pixels (default 1242).")
 @click.option("--height", type=_COUNT, default=None, help="Image height in pixels (default 375).")
+@click.option("--val-sequences", type=_COUNT, default=None,
+              help="How many of the last sequences form the val split (default: a quarter). "
+                   "Per-frame AP|R40 is capped for cells of <= 40 objects, so a val split for "
+                   "Table 4.1 needs enough frames.")
 def tracking_command(out: Path, sequences: int, frames: int, seed: int, workers: int,
-                     width: int | None, height: int | None) -> None:
+                     width: int | None, height: int | None, val_sequences: int | None) -> None:
     """KITTI tracking layout: image sequences, 17-field labels with track ids, seqmaps."""
     from roadsight.synth.camera import Camera
     from roadsight.synth.tracking_set import write_tracking_set
 
     split = write_tracking_set(out, sequences, frames, seed, Camera.kitti(width, height),
-                               workers)
+                               workers, val_sequences)
     click.echo(f"wrote {sequences} sequences x {frames} frames -> {out} "
                f"(val: {', '.join(split['val']) or 'none'})")
 

@@ -84,6 +84,38 @@ def evaluate(det_dir: Path, gt_dir: Path, seqmap: Path, trackers: str, classes: 
         atomic_write_text(json_path, json.dumps(report, indent=2) + "\n")
 
 
+@group.command(name="compare")
+@click.option("--det-root", required=True, type=click.Path(path_type=Path, file_okay=False),
+              help="Folder of detection folders: base/ and <variant>-s<seed>/ (as `roadsight "
+                   "video compare` writes them under OUT/detections).")
+@click.option("--gt", "gt_dir", required=True, type=click.Path(path_type=Path),
+              help="KITTI tracking root (or its label_02 folder) with the ground truth.")
+@click.option("--seqmap", required=True, type=click.Path(path_type=Path),
+              help="Sequences to track and score ('SSSS empty 000000 NNNNNN').")
+@click.option("--out", "out_dir", required=True, type=click.Path(path_type=Path, file_okay=False),
+              help="Writes OUT/<folder>/<tracker>/SSSS.txt tracks and OUT/compare.json.")
+@click.option("--trackers", default="sort,bytetrack", show_default=True,
+              help="Comma-separated trackers; the margin printed is last minus first.")
+@click.option("--classes", default="car,pedestrian", show_default=True,
+              help="Classes to score (car, pedestrian).")
+def compare(det_root: Path, gt_dir: Path, seqmap: Path, out_dir: Path, trackers: str,
+            classes: str) -> None:
+    """Track every detector's output with every tracker: HOTA, MOTA, IDF1, IDSW mean ± std.
+
+    One row per detection source (Base, each temporal variant over its seeds), tracker and
+    class, then the HOTA margin of the last tracker over the first (ours - SORT).
+    """
+    from roadsight.metrics.tracking import parse_classes
+    from roadsight.track.compare import compare_trackers, format_rows
+
+    names = [n.strip() for n in trackers.split(",") if n.strip()]
+    summary = compare_trackers(det_root, gt_dir, seqmap, out_dir, names,
+                               parse_classes(classes))
+    click.echo(format_rows(summary))
+    atomic_write_text(out_dir / "compare.json", json.dumps(summary, indent=2) + "\n")
+    click.echo(f"wrote {out_dir}/compare.json")
+
+
 @group.command(name="perturb")
 @click.option("--gt", "gt_dir", required=True, type=click.Path(path_type=Path),
               help="KITTI tracking root (or its label_02 folder) to make detections from.")

@@ -1,4 +1,4 @@
-"""``roadsight video``: the chapter-4 temporal detector — train, val, predict."""
+"""``roadsight video``: the chapter-4 temporal detector — train, val, compare, predict."""
 
 from __future__ import annotations
 
@@ -87,6 +87,53 @@ def val(detector_path: str, models: tuple[str, ...], data: str, split: str,
     click.echo(f"per-frame AP|R40 on {sum(sequences.values())} frames of {len(sequences)} "
                f"sequences ({seqmap}); {CONVERSION_NOTE}")
     click.echo(table_rows(rows))
+
+
+@group.command(context_settings=CONTEXT)
+@click.option("--detector", "detector_path", required=True, type=click.Path(dir_okay=False),
+              help="The frozen detector every variant is built on (and the Base row).")
+@click.option("--data", required=True, type=click.Path(file_okay=False),
+              help="KITTI tracking root with images, labels and the split seqmaps.")
+@click.option("--variants", default="D,F,FD,convlstm", show_default=True,
+              help="Comma-separated temporal variants to train (Base is always scored).")
+@click.option("--seeds", default="0,1,2", show_default=True,
+              help="Comma-separated seeds: each variant is trained once per seed.")
+@click.option("--steps", type=click.IntRange(min=1), default=None,
+              help="Optimizer steps per run, the same for every variant (default: the "
+                   "presets' loop.steps, 600).")
+@click.option("--out", required=True, type=click.Path(file_okay=False),
+              help="Writes OUT/runs/<variant>-s<seed>/, OUT/detections/... (input of "
+                   "`roadsight track compare`) and OUT/compare.json.")
+@click.option("--device", default="cpu", show_default=True, help="cpu, cuda or auto.")
+@click.argument("overrides", nargs=-1)
+def compare(detector_path: str, data: str, variants: str, seeds: str, steps: int | None,
+            out: str, device: str, overrides: tuple[str, ...]) -> None:
+    """Table 4.1 over seeds: train every variant with the same budget, mean ± std per cell.
+
+    Each variant's mAP gain over Base is set against its own seed-to-seed spread, and the
+    ground-truth count of every cell is printed (AP|R40 is capped for cells of <= 40 objects).
+    OVERRIDES are key=value edits applied to every variant (data.clip_length=4).
+    """
+    from roadsight.core.device import resolve_device
+    from roadsight.video.compare import compare_variants, format_table
+
+    try:
+        seed_list = [int(s) for s in seeds.split(",") if s.strip()]
+    except ValueError as problem:
+        raise click.BadParameter(f"expected comma-separated integers, got {seeds!r}",
+                                 param_hint="--seeds") from problem
+    names = [v.strip() for v in variants.split(",") if v.strip()]
+    summary = compare_variants(detector_path, data, out, names, seed_list, steps,
+                               list(overrides), str(resolve_device(device)))
+    click.echo(f"per-frame AP|R40 on val sequences {' '.join(summary['val_sequences'])}, "
+               f"{summary['steps']} steps per run, seeds {summary['seeds']}")
+    click.echo(format_table(summary))
+    click.echo(f"order by mAP: {' > '.join(summary['order_by_map'])}")
+    if summary["cells_under_41_objects"]:
+        click.echo("cells with <= 40 objects (AP|R40 capped): "
+                   + ", ".join(summary["cells_under_41_objects"]))
+    click.echo(f"wrote {out}/compare.json; track the detections with `roadsight track compare "
+               f"--det-root {out}/detections --gt {data} --seqmap ...`")
 
 
 @group.command(context_settings=CONTEXT)

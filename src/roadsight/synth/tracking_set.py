@@ -339,25 +339,33 @@ def _write_sequence(job: tuple[Path, int, int, int, Camera]) -> str:
     return name
 
 
-def split_sequences(names: list[str]) -> dict[str, list[str]]:
-    """A quarter of the sequences (at least one) for validation, the rest for training.
+def split_sequences(names: list[str], n_val: int | None = None) -> dict[str, list[str]]:
+    """The last ``n_val`` sequences (default: a quarter, at least one) for validation.
 
     With a single sequence both splits name it (a seqmap must not be empty).
     """
     if len(names) == 1:
         return {"training_minus_val": names, "val": names}
-    n_val = max(1, len(names) // 4)
+    n_val = max(1, len(names) // 4) if n_val is None else n_val
+    if not 1 <= n_val < len(names):
+        raise RoadsightError(f"--val-sequences must be between 1 and {len(names) - 1} for "
+                             f"{len(names)} sequences, not {n_val}")
     return {"training_minus_val": names[:-n_val], "val": names[-n_val:]}
 
 
 def write_tracking_set(out: str | Path, sequences: int, frames: int, seed: int,
-                       camera: Camera | None = None, workers: int = 1) -> dict[str, list[str]]:
-    """Write ``sequences`` sequences of ``frames`` frames; returns the split written."""
+                       camera: Camera | None = None, workers: int = 1,
+                       val_sequences: int | None = None) -> dict[str, list[str]]:
+    """Write ``sequences`` sequences of ``frames`` frames; returns the split written.
+
+    ``val_sequences``: how many of the last sequences form the val split (default a quarter).
+    """
     if sequences < 1 or frames < 1:
         raise RoadsightError(f"--sequences and --frames must be at least 1, got {sequences}, "
                              f"{frames}")
     if workers < 1:
         raise RoadsightError(f"--workers must be at least 1, not {workers}")
+    split_sequences([f"{k:04d}" for k in range(sequences)], val_sequences)  # check it first
     camera = camera or Camera.kitti()
     out = Path(out)
     (out / "training" / "label_02").mkdir(parents=True, exist_ok=True)
@@ -369,7 +377,7 @@ def write_tracking_set(out: str | Path, sequences: int, frames: int, seed: int,
             names = list(tqdm(pool.imap(_write_sequence, jobs), total=len(jobs),
                               desc="synth tracking", unit="seq"))
     root = KittiTrackingRoot(out / "training")
-    split = split_sequences(sorted(names))
+    split = split_sequences(sorted(names), val_sequences)
     for name, seqs in split.items():
         write_seqmap(root.seqmap_path(name), [SeqmapEntry(s, 0, frames) for s in seqs])
     return split

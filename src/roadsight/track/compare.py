@@ -1,0 +1,95 @@
+"""Tracking on learned detections: SORT and ours on every detector's output, over seeds.
+
+The input is a folder of detection folders as ``roadsight video compare`` writes them:
+``base/`` (the still-image detector) and ``<variant>-s<seed>/`` (a temporal variant trained
+with that seed), each holding KITTI tracking result files. Every folder is tracked by every
+tracker and scored with TrackEval; the scores of one variant's seeds are summarised as
+mean ± std (sample std). This is the number chapter 4 is for: whether a temporal detector
+makes tracking better, and whether our tracker beats SORT on learned detections too.
+"""
+
+from __future__ import annotations
+
+import re
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from roadsight.core.errors import RoadsightError
+
+METRICS = ("HOTA", "MOTA", "IDF1", "IDSW")
+_SEEDED = re.compile(r"^(?P<variant>.+)-s(?P<seed>\d+)$")
+
+
+def detection_sources(det_root: str | Path) -> dict[str, list[Path]]:
+    """``{variant: [folder per seed]}`` of ``det_root``'s sub-folders (``base`` has one)."""
+    det_root = Path(det_root)
+    if not det_root.is_dir():
+        raise RoadsightError(f"{det_root}: not a folder of detection folders")
+    groups: dict[str, list[Path]] = {}
+    for folder in sorted(p for p in det_root.iterdir() if p.is_dir()):
+        match = _SEEDED.match(folder.name)
+        groups.setdefault(match["variant"] if match else folder.name, []).append(folder)
+    if not groups:
+        raise RoadsightError(f"{det_root}: no detection folders inside (expected base/ and "
+                             f"<variant>-s<seed>/ from `roadsight video compare`)")
+    return groups
+
+
+def compare_trackers(det_root: str | Path, gt_dir: str | Path, seqmap: str | Path,
+                     out_dir: str | Path, trackers: Sequence[str] = ("sort", "bytetrack"),
+                     classes: Sequence[str] = ("car", "pedestrian")) -> dict[str, Any]:
+    """Track every detection folder with every tracker; mean ± std per variant and class."""
+    from roadsight.metrics.tracking import evaluate_kitti_tracking
+    from roadsight.track.runner import build_tracker, track_folder
+
+    rows = []
+    for variant, folders in detection_sources(det_root).items():
+        for tracker in trackers:
+            per_seed: dict[str, dict[str, list[float]]] = {}
+            for folder in folders:
+                out = Path(out_dir) / folder.name / tracker
+                track_folder(folder, out, build_tracker(tracker), seqmap, progress=False)
+                result = evaluate_kitti_tracking(gt_dir, out, seqmap, classes=tuple(classes))
+                for cls, values in result.classes.items():
+                    cell = per_seed.setdefault(cls, {m: [] for m in METRICS})
+                    for metric in METRICS:
+                        cell[metric].append(float(values[metric]))
+            for cls, cell in per_seed.items():
+                rows.append({"detections": variant, "tracker": tracker, "class": cls,
+                             "runs": len(folders),
+                             **{m: _mean_std(v) for m, v in cell.items()}})
+    return {"rows": rows, "margins": _margins(rows, trackers)}
+
+
+def _mean_std(values: list[float]) -> list[float]:
+    data = np.asarray(values, np.float64)
+    return [round(float(data.mean()), 2),
+            round(float(data.std(ddof=1)), 2) if len(data) > 1 else 0.0]
+
+
+def _margins(rows: list[dict[str, Any]], trackers: Sequence[str]) -> list[dict[str, Any]]:
+    """HOTA of the last tracker minus the first (ours - SORT), per detections and class."""
+    if len(trackers) < 2:
+        return []
+    first, last = trackers[0], trackers[-1]
+    hota = {(r["detections"], r["tracker"], r["class"]): r["HOTA"][0] for r in rows}
+    return [{"detections": d, "class": c, f"{last} - {first}": round(v - hota[d, first, c], 2)}
+            for (d, t, c), v in hota.items() if t == last and (d, first, c) in hota]
+
+
+def format_rows(summary: dict[str, Any]) -> str:
+    """One line per (detections, tracker, class): mean ± std of each metric."""
+    lines = [f"{'detections':<12}{'tracker':<11}{'class':<12}{'runs':>5}"
+             + "".join(f"{m:>16}" for m in METRICS)]
+    for row in summary["rows"]:
+        cells = "".join(f"{row[m][0]:>9.2f}±{row[m][1]:<6.2f}" for m in METRICS)
+        lines.append(f"{row['detections']:<12}{row['tracker']:<11}{row['class']:<12}"
+                     f"{row['runs']:>5}{cells}")
+    for margin in summary["margins"]:
+        key = next(k for k in margin if k not in ("detections", "class"))
+        lines.append(f"HOTA {key} on {margin['detections']} {margin['class']}: "
+                     f"{margin[key]:+.2f}")
+    return "\n".join(lines)

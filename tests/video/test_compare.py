@@ -1,0 +1,90 @@
+"""Table 4.1 over seeds and tracking on its detections, end to end on a tiny world."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+
+from roadsight.core.errors import RoadsightError
+from roadsight.formats.kitti_tracking import KittiTrackingRoot, read_tracking_results
+from roadsight.video.compare import VariantScores, _summary, compare_variants, format_table
+
+SMALL = ["data.clip_length=2", "optim.batch_size=1", "loop.eval_every=0", "model.top_k=16",
+         "model.hidden=16", "model.feature_dim=8", "data.cached_views=2"]
+
+
+def test_gain_counts_as_evidence_only_beyond_the_seed_spread() -> None:
+    cells = {"Car/moderate": [10.0]}
+    scores = {
+        "Base": VariantScores("Base", [], [10.0], [5.0], cells),
+        "D": VariantScores("D", [0, 1, 2], [11.0, 13.0, 12.0], [4.0] * 3,
+                           {"Car/moderate": [11.0, 13.0, 12.0]}),   # +2.0, std 1.0
+        "F": VariantScores("F", [0, 1, 2], [8.0, 14.0, 11.0], [4.0] * 3,
+                           {"Car/moderate": [8.0, 14.0, 11.0]}),    # +1.0, std 3.0
+    }
+    summary = _summary(scores, {"Car/moderate": 30}, 600, ["0001"], [0, 1, 2])
+    rows = {r["variant"]: r for r in summary["rows"]}
+    assert rows["D"]["map_r40"] == [12.0, 1.0] and rows["D"]["gain_over_base"] == 2.0
+    assert rows["D"]["gain_exceeds_spread"] is True
+    assert rows["F"]["gain_exceeds_spread"] is False
+    assert rows["Base"]["gain_exceeds_spread"] is None
+    assert summary["order_by_map"] == ["D", "F", "Base"]
+    assert summary["cells_under_41_objects"] == ["Car/moderate"]
+    assert "12.00±1.00" in format_table(summary)
+
+
+def test_unknown_variant_is_refused_before_any_training(tiny_tracking: Path,
+                                                        tiny_detector_checkpoint: Path,
+                                                        tmp_path: Path) -> None:
+    with pytest.raises(RoadsightError, match="unknown variant"):
+        compare_variants(tiny_detector_checkpoint, tiny_tracking, tmp_path, ["LSTM9"])
+    assert not any(tmp_path.iterdir())
+
+
+def test_compare_trains_each_seed_and_writes_trackable_detections(
+        tiny_tracking: Path, tiny_detector_checkpoint: Path, tmp_path: Path) -> None:
+    from roadsight.track.compare import compare_trackers, format_rows
+
+    summary = compare_variants(tiny_detector_checkpoint, tiny_tracking, tmp_path, ["D"],
+                               seeds=[0, 1], steps=2, overrides=SMALL, progress=False)
+    rows = {r["variant"]: r for r in summary["rows"]}
+    assert rows["D"]["seeds"] == [0, 1] and summary["steps"] == 2
+    assert json.loads((tmp_path / "compare.json").read_text()) == summary
+    for run in ("D-s0", "D-s1"):
+        assert (tmp_path / "runs" / run / "checkpoints" / "last.pt").exists()
+    seqmap = KittiTrackingRoot(tiny_tracking).seqmap_path("val")
+    for folder in ("base", "D-s0", "D-s1"):
+        # one result file per val sequence, readable as KITTI tracking results
+        read_tracking_results(tmp_path / "detections" / folder / "0001.txt")
+    tracked = compare_trackers(tmp_path / "detections", tiny_tracking, seqmap,
+                               tmp_path / "tracks", classes=("car",))
+    seen = {(r["detections"], r["tracker"]): r["runs"] for r in tracked["rows"]}
+    assert seen == {("base", "sort"): 1, ("base", "bytetrack"): 1, ("D", "sort"): 2,
+                    ("D", "bytetrack"): 2}
+    assert {m["detections"] for m in tracked["margins"]} == {"base", "D"}
+    assert "bytetrack - sort" in format_rows(tracked)
+
+
+def test_compare_commands_refuse_bad_input_in_one_line(tiny_tracking: Path,
+                                                       tiny_detector_checkpoint: Path,
+                                                       tmp_path: Path, capsys) -> None:
+    from roadsight.cli.main import main
+
+    def run(argv: list[str]) -> tuple[int, str]:
+        with pytest.raises(SystemExit) as stop:
+            main(argv)
+        err = capsys.readouterr().err
+        assert "Traceback" not in err
+        return stop.value.code, err
+
+    code, err = run(["video", "compare", "--detector", str(tiny_detector_checkpoint), "--data",
+                     str(tiny_tracking), "--seeds", "0,one", "--out", str(tmp_path / "c")])
+    assert code == 2 and "comma-separated integers" in err
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    code, err = run(["track", "compare", "--det-root", str(empty), "--gt", str(tiny_tracking),
+                     "--seqmap", str(KittiTrackingRoot(tiny_tracking).seqmap_path("val")),
+                     "--out", str(tmp_path / "t")])
+    assert code == 2 and "no detection folders" in err and len(err.strip().splitlines()) == 1
