@@ -65,3 +65,25 @@ def test_section_renders_both_tables_and_the_comparability_note(outcome: StageOu
     assert "89.30" in page and "85.60" in page      # the document's F&D and Base mAP
     assert "Not comparable" in page
     assert "<td>F&amp;D</td>" in page
+
+
+def test_tracking_stage_tracks_the_temporal_models_detections(outcome: StageOutcome) -> None:
+    from roadsight.demo.report import SECTIONS
+    from roadsight.demo.stages_tracking import tracking_eval
+
+    root = outcome.folder.parent / "kitti" / "training"
+    folder = outcome.folder.parent / "tracking"
+    summary = tracking_eval(folder, root, outcome.folder.parent / "detector.pt",
+                            Path(outcome.summary["checkpoint"]), seed=0)
+    sources = {row[0] for row in summary["tracking_rows"]}
+    assert sources == {"detector alone (Base)", "temporal detector (F&D)",
+                       "labels with misses, jitter, false positives"}
+    assert {row[1] for row in summary["tracking_rows"]} == {
+        "SORT", "ours (ByteTrack + OC-SORT recovery)"}
+    # the clip is drawn from the temporal detector's detections, which the stage wrote
+    assert (folder / "det-temporal" / "0001.txt").exists()
+    assert Path(summary["clip"]).stat().st_size > 0 and summary["temporal"] == "F&D"
+    report = Report("test")
+    SECTIONS["tracking"](report, StageOutcome("tracking", "trackers", 1.0, False, summary,
+                                              folder))
+    assert "our tracker on the F&amp;D" in report.render()

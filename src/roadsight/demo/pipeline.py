@@ -63,6 +63,10 @@ def build_stages(budget: Budget, out_dir: Path, seed: int, workers: int) -> list
         summary = json.loads((out_dir / "steering-table" / "stage.json").read_text())["summary"]
         return Path(summary["best_checkpoint"]), summary["best"]
 
+    def video_checkpoint() -> Path:
+        summary = json.loads((out_dir / "video-lstm" / "stage.json").read_text())["summary"]
+        return Path(summary["checkpoint"])
+
     def best_checkpoint() -> Path:
         best = checkpoint / "best.pt"
         return best if best.exists() else checkpoint / "last.pt"
@@ -87,16 +91,16 @@ def build_stages(budget: Budget, out_dir: Path, seed: int, workers: int) -> list
                   f, budget.tracking_sequences, budget.tracking_frames, seed, workers,
                   budget.object_size),
               estimate_s=budget.tracking_sequences * budget.tracking_frames / 5),
-        Stage("tracking", "per-frame AP and SORT vs our tracker (TrackEval)",
-              lambda f: stages_tracking.tracking_eval(
-                  f, out_dir / "synth-tracking" / "kitti" / "training", best_checkpoint(),
-                  seed),
-              estimate_s=120),
         Stage("video-lstm", "train the F&D temporal detector and compare it with Base",
               lambda f: stages_video.train_and_compare(
                   f, out_dir / "synth-tracking" / "kitti" / "training", best_checkpoint(),
                   seed),
               estimate_s=300),
+        Stage("tracking", "SORT vs our tracker on the detector's and the F&D model's output",
+              lambda f: stages_tracking.tracking_eval(
+                  f, out_dir / "synth-tracking" / "kitti" / "training", best_checkpoint(),
+                  video_checkpoint(), seed),
+              estimate_s=150),
         Stage("synth-steering", "record a synthetic drive as a Udacity log",
               lambda f: stages_drive.synth_steering(f, budget.steering_frames, seed, workers),
               estimate_s=budget.steering_frames / 15),

@@ -116,13 +116,20 @@ def _tracking(report: Report, outcome: StageOutcome) -> None:
                 f"{summary['sequences']}; {summary['note']}.")
     report.table(AP_HEADER, summary["ap_rows"], caption="Base row, AP in percent")
     report.text("Source document, Table 4.1 (VGG16, real KITTI): Base 85.6, D 86.7, F 88.5, "
-                "F&D 89.3 mAP. The LSTM variants are compared in the next section.", note=True)
+                "F&D 89.3 mAP. The LSTM variants are compared in the previous section.",
+                note=True)
     report.heading("Multi-object tracking: SORT vs ours (TrackEval, KITTI 2D)")
+    report.text(f"Both trackers on the same detections: the detector alone, the temporal "
+                f"detector ({summary['temporal']}) trained in the previous section, and the "
+                f"labels with misses, jitter and false positives. SORT follows its reference "
+                f"implementation (a track survives one missed frame).")
     report.table(["detections", "tracker", "class", "HOTA", "DetA", "AssA", "MOTA", "IDSW",
                   "IDF1"], summary["tracking_rows"])
     report.text("Published reference (real KITTI, strong detections): OC-SORT Car HOTA 76.5 / "
                 "MOTA 90.3, Pedestrian 54.7 / 65.1.", note=True)
-    report.image(summary["clip"], alt="annotated tracking clip")
+    report.image(summary["clip"], alt=f"our tracker on the {summary['temporal']} detections")
+    report.text(f"The clip: our tracker on the {summary['temporal']} detector's output "
+                f"(not on labels), ids and trails drawn.", note=True)
 
 
 SECTIONS = {"synth-object": _synth_object, "simulated-detector": _simulated_detector,

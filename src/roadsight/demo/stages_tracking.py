@@ -11,6 +11,7 @@ import numpy as np
 from roadsight.core.atomic import atomic_write_bytes
 
 TRACKERS = (("SORT", "sort"), ("ours (ByteTrack + OC-SORT recovery)", "bytetrack"))
+TEMPORAL_NAMES = {"FD": "F&D"}
 
 
 def synth_tracking(folder: Path, sequences: int, frames: int, seed: int, workers: int,
@@ -26,8 +27,16 @@ def synth_tracking(folder: Path, sequences: int, frames: int, seed: int, workers
     return {"root": str(folder / "kitti" / "training"), "split": split, "frames": frames}
 
 
-def tracking_eval(folder: Path, root: Path, checkpoint: Path, seed: int) -> dict[str, Any]:
-    """Base per-frame AP on the val sequences, then SORT vs ours on two detection sources."""
+def tracking_eval(folder: Path, root: Path, checkpoint: Path, video_checkpoint: Path,
+                  seed: int) -> dict[str, Any]:
+    """Base per-frame AP on the val sequences, then SORT vs ours on three detection sources.
+
+    The sources: the still-image detector alone (Base), the temporal detector trained by the
+    video stage (``video_checkpoint``; tracking is what chapter 4 is for), and the labels with
+    misses, jitter and false positives (the trackers' upper range). The clip shows our
+    tracker on the temporal detector's detections.
+    """
+    from roadsight.core.checkpoint import load_model
     from roadsight.formats.kitti_tracking import (
         CONVERSION_NOTE,
         KittiTrackingRoot,
@@ -48,6 +57,9 @@ def tracking_eval(folder: Path, root: Path, checkpoint: Path, seed: int) -> dict
     base = TemporalDetector(detector, VideoModelConfig(variant="base"))
     write_stream(base, root, sequences, folder / "det-detector")
     ap = per_frame_ap(root, folder / "det-detector", seqmap)
+    temporal = load_model(video_checkpoint, task="video")
+    temporal_name = TEMPORAL_NAMES.get(temporal.config.variant, temporal.config.variant)
+    write_stream(temporal, root, sequences, folder / "det-temporal")
 
     perturbed = folder / "det-perturbed"
     for name in sequences:
@@ -56,7 +68,8 @@ def tracking_eval(folder: Path, root: Path, checkpoint: Path, seed: int) -> dict
         write_tracking_results(perturbed / f"{name}.txt",
                                perturb_sequence(labels, PerturbConfig(), rng))
     rows = []
-    for source, det_dir in (("trained detector", folder / "det-detector"),
+    for source, det_dir in (("detector alone (Base)", folder / "det-detector"),
+                            (f"temporal detector ({temporal_name})", folder / "det-temporal"),
                             ("labels with misses, jitter, false positives", perturbed)):
         for label, name in TRACKERS:
             out = folder / "tracks" / det_dir.name / name
@@ -65,10 +78,11 @@ def tracking_eval(folder: Path, root: Path, checkpoint: Path, seed: int) -> dict
             for cls, values in result.classes.items():
                 rows.append([source, label, cls, values["HOTA"], values["DetA"],
                              values["AssA"], values["MOTA"], values["IDSW"], values["IDF1"]])
-    clip = _annotated_clip(folder / "clip.gif", tracking_root, next(iter(sequences)), perturbed)
+    clip = _annotated_clip(folder / "clip.gif", tracking_root, next(iter(sequences)),
+                           folder / "det-temporal")
     return {"note": CONVERSION_NOTE, "ap_table": ap.table(), "ap_map_r40": ap.map_r40,
             "ap_rows": _ap_rows(ap), "tracking_rows": rows, "clip": str(clip),
-            "sequences": list(sequences)}
+            "sequences": list(sequences), "temporal": temporal_name}
 
 
 def _ap_rows(result) -> list[list[Any]]:
@@ -78,7 +92,7 @@ def _ap_rows(result) -> list[list[Any]]:
 
 
 def _annotated_clip(path: Path, root, sequence: str, det_dir: Path) -> Path:
-    """A GIF of one val sequence with our tracker's boxes, ids and trails."""
+    """A GIF of one val sequence: our tracker on ``det_dir``'s detections (boxes, ids, trails)."""
     from PIL import Image
 
     from roadsight.formats.kitti_object import read_image
