@@ -91,7 +91,7 @@ def evaluate(det_dir: Path, gt_dir: Path, seqmap: Path, trackers: str, classes: 
               help="KITTI tracking root (or its label_02 folder) with the ground truth.")
 @click.option("--seqmap", required=True, type=click.Path(path_type=Path),
               help="Sequences to track and score ('SSSS empty 000000 NNNNNN').")
-@click.option("--out", "out_dir", required=True, type=click.Path(path_type=Path, file_okay=False),
+@click.option("--out", "out_dir", required=True, type=OutputPath(file_okay=False, path_type=Path),
               help="Writes OUT/<folder>/<tracker>/SSSS.txt tracks and OUT/compare.json.")
 @click.option("--trackers", default="sort,bytetrack", show_default=True,
               help="Comma-separated trackers; the margin printed is last minus first.")

@@ -103,7 +103,7 @@ def val(detector_path: str, models: tuple[str, ...], data: str, split: str,
 @click.option("--steps", type=click.IntRange(min=1), default=None,
               help="Optimizer steps per run, the same for every variant (default: the "
                    "presets' loop.steps, 600).")
-@click.option("--out", required=True, type=click.Path(file_okay=False),
+@click.option("--out", required=True, type=OutputPath(file_okay=False),
               help="Writes OUT/runs/<variant>-s<seed>/, OUT/detections/... (input of "
                    "`roadsight track compare`) and OUT/compare.json.")
 @click.option("--device", default="cpu", show_default=True, help="cpu, cuda or auto.")
