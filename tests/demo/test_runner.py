@@ -46,6 +46,63 @@ def test_a_crashed_stage_is_not_marked_done_and_reruns(tmp_path):
     assert [o.cached for o in outcomes] == [True, False]
 
 
+def _seeded(calls, seed, steps=10):
+    """synth (seeded) -> train (reads synth) and an independent stage; each returns its
+    inputs, as a real stage's summary depends on them."""
+    def synth(folder):
+        calls.append("synth")
+        return {"seed": seed}
+
+    def train(folder):
+        calls.append("train")
+        return {"seed": seed, "steps": steps}
+
+    def other(folder):
+        calls.append("other")
+        return {"value": 3}
+
+    return [Stage("synth", "synth", synth, 1.0, config={"seed": seed}),
+            Stage("train", "train", train, 1.0, config={"steps": steps}, needs=("synth",)),
+            Stage("other", "other", other, 1.0)]
+
+
+def test_a_new_seed_redoes_the_seeded_stage_and_every_stage_that_reads_it(tmp_path):
+    calls, lines = [], []
+    run_stages(_seeded(calls, seed=0), tmp_path, echo=lines.append)
+    outcomes = run_stages(_seeded(calls, seed=1), tmp_path, echo=lines.append)
+    assert calls == ["synth", "train", "other", "synth", "train"]
+    assert [o.cached for o in outcomes] == [False, False, True]
+    assert [o.summary.get("seed") for o in outcomes] == [1, 1, None]  # never seed 0's
+    assert any("redone: inputs changed: seed 0 -> 1" in line for line in lines)
+    assert any("redone: a stage it reads changed (synth)" in line for line in lines)
+    again = run_stages(_seeded(calls, seed=1), tmp_path, echo=lines.append)
+    assert len(calls) == 5 and all(o.cached for o in again)
+
+
+def test_a_changed_budget_redoes_only_the_stage_it_configures(tmp_path):
+    calls = []
+    run_stages(_seeded(calls, seed=0, steps=10), tmp_path, echo=lambda _: None)
+    outcomes = run_stages(_seeded(calls, seed=0, steps=99), tmp_path, echo=lambda _: None)
+    assert calls[3:] == ["train"] and outcomes[1].summary == {"seed": 0, "steps": 99}
+    marker = json.loads((tmp_path / "train" / "stage.json").read_text())
+    assert marker["config"] == {"steps": 99}
+
+
+def test_a_stage_finished_without_a_cache_key_is_redone(tmp_path):
+    calls = []
+    (tmp_path / "synth").mkdir()
+    (tmp_path / "synth" / "stage.json").write_text(json.dumps(
+        {"seconds": 1.0, "summary": {"seed": 0}}))  # written before stages had keys
+    outcomes = run_stages(_seeded(calls, seed=1), tmp_path, echo=lambda _: None)
+    assert calls == ["synth", "train", "other"] and outcomes[0].summary == {"seed": 1}
+
+
+def test_a_stage_cannot_need_one_that_runs_after_it(tmp_path):
+    late = [Stage("a", "a", lambda f: {}, 1.0, needs=("b",)), Stage("b", "b", lambda f: {}, 1.0)]
+    with pytest.raises(ValueError, match="needs"):
+        run_stages(late, tmp_path, echo=lambda _: None)
+
+
 def test_time_left_is_corrected_by_the_measured_stages_and_skips_cached_ones():
     from roadsight.demo.runner import FACTOR_PRIOR_S as prior
     from roadsight.demo.runner import Eta
@@ -107,5 +164,5 @@ def test_live_display_on_a_run_and_plain_lines_otherwise(tmp_path, capsys):
     assert len(lines) == 4 and lines[0].startswith("[1/2] first stage (about 0:02 left")
     assert "second: 0:00 (estimate 0:01" in lines[3]
     run_stages(_stages([]), tmp_path / "plain", echo=lines.append)
-    assert lines[4:] == ["[1/2] first stage: done before, skipped",
-                         "[2/2] second: done before, skipped"]
+    assert lines[4:] == ["[1/2] first stage: done before with the same inputs, skipped",
+                         "[2/2] second: done before with the same inputs, skipped"]

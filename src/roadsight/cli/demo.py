@@ -15,17 +15,21 @@ import click
 @click.option("--out", type=click.Path(path_type=Path), default=Path("runs/demo"),
               show_default=True, help="Folder for every stage's output and report.html.")
 @click.option("--seed", type=int, default=0, show_default=True,
-              help="Seed of the synthetic world and of every random choice.")
+              help="Seed of the synthetic world, of training and of every random choice "
+                   "(the held-out test roads and tracks are fixed).")
 @click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True,
               help="Processes used to render synthetic data.")
 @click.option("--force", is_flag=True,
-              help="Redo every stage (by default stages finished before are skipped).")
+              help="Redo every stage (by default a stage finished before with the same "
+                   "seed, budget and upstream stages is skipped).")
 def command(budget: str, out: Path, seed: int, workers: int, force: bool) -> None:
     """Run the whole pipeline on the synthetic world and write OUT/report.html.
 
-    Stages: synthesise KITTI object data, evaluate with the official KITTI protocol, then
-    (as they are built) train and export the detector, the video detector and tracker, and
-    the steering models. Each stage caches its output, so an interrupted demo resumes.
+    Stages: synthesise KITTI object data, evaluate with the official KITTI protocol, train,
+    evaluate and export the detector, track, train the video detector, then train the
+    steering models and drive them in closed loop. Each stage caches its output under its
+    inputs (seed, budget, the stages it reads), so an interrupted demo resumes and a new seed
+    or budget redoes what it changes.
     """
     from roadsight.demo.pipeline import run_demo
 

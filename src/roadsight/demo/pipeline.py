@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import time
 from dataclasses import dataclass
@@ -53,7 +54,11 @@ BUDGETS = {
 
 
 def build_stages(budget: Budget, out_dir: Path, seed: int, workers: int) -> list[Stage]:
-    """The stage list; later stages read earlier stages' folders under ``out_dir``."""
+    """The stage list; later stages read earlier stages' folders under ``out_dir``.
+
+    Each stage's ``config`` names every input that changes its output (``workers`` changes
+    only the speed), and ``needs`` the stages whose folders it reads: the runner's cache key.
+    """
     kitti = out_dir / "synth-object" / "kitti"
     checkpoint = out_dir / "detector-train" / "run" / "checkpoints"
 
@@ -67,51 +72,69 @@ def build_stages(budget: Budget, out_dir: Path, seed: int, workers: int) -> list
         best = checkpoint / "best.pt"
         return best if best.exists() else checkpoint / "last.pt"
 
+    object_size = list(budget.object_size) if budget.object_size else None
+    carracing = stages_carracing.BUDGETS[budget.name]
     return [
         Stage("synth-object", "synthesise KITTI object frames",
               lambda f: stages_detection.synth_object(f, budget.object_frames, seed, workers,
                                                       budget.object_size),
-              estimate_s=budget.object_frames / 5),
+              estimate_s=budget.object_frames / 5,
+              config={"seed": seed, "frames": budget.object_frames, "size": object_size}),
         Stage("simulated-detector", "evaluate a simulated detector with the KITTI protocol",
               lambda f: stages_detection.simulated_detector_eval(f, kitti, seed),
-              estimate_s=5),
+              estimate_s=5, config={"seed": seed}, needs=("synth-object",)),
         Stage("detector-train", f"train the detector ({budget.detector_preset})",
               lambda f: stages_detector.train_detector(f, kitti, budget.detector_preset,
                                                        budget.detector_steps, seed),
-              estimate_s=budget.detector_estimate_s),
+              estimate_s=budget.detector_estimate_s,
+              config={"seed": seed, "preset": budget.detector_preset,
+                      "steps": budget.detector_steps},
+              needs=("synth-object",)),
         Stage("detector-eval", "evaluate, draw and export the detector (ONNX parity)",
               lambda f: stages_detector.evaluate_detector(f, kitti, best_checkpoint()),
-              estimate_s=60),
+              estimate_s=60, needs=("synth-object", "detector-train")),
         Stage("synth-tracking", "synthesise KITTI tracking sequences",
               lambda f: stages_tracking.synth_tracking(
                   f, budget.tracking_sequences, budget.tracking_frames, seed, workers,
                   budget.object_size),
-              estimate_s=budget.tracking_sequences * budget.tracking_frames / 5),
+              estimate_s=budget.tracking_sequences * budget.tracking_frames / 5,
+              config={"seed": seed, "sequences": budget.tracking_sequences,
+                      "frames": budget.tracking_frames, "size": object_size}),
         Stage("tracking", "per-frame AP and SORT vs our tracker (TrackEval)",
               lambda f: stages_tracking.tracking_eval(
                   f, out_dir / "synth-tracking" / "kitti" / "training", best_checkpoint(),
                   seed),
-              estimate_s=120),
+              estimate_s=120, config={"seed": seed},
+              needs=("synth-tracking", "detector-train")),
         Stage("video-lstm", "train the F&D temporal detector and compare it with Base",
               lambda f: stages_video.train_and_compare(
                   f, out_dir / "synth-tracking" / "kitti" / "training", best_checkpoint(),
                   seed),
-              estimate_s=300),
+              estimate_s=300,
+              config={"seed": seed, "preset": stages_video.PRESET,
+                      "steps": stages_video.STEPS},
+              needs=("synth-tracking", "detector-train")),
         Stage("synth-steering", "record a synthetic drive as a Udacity log",
               lambda f: stages_drive.synth_steering(f, budget.steering_frames, seed, workers),
-              estimate_s=budget.steering_frames / 15),
+              estimate_s=budget.steering_frames / 15,
+              config={"seed": seed, "frames": budget.steering_frames}),
         Stage("steering-table", "train and score the seven steering architectures",
               lambda f: stages_drive.steering_table(f, steering_log, budget.steering_steps,
                                                     seed),
-              estimate_s=budget.steering_steps * 7 / 25),
+              estimate_s=budget.steering_steps * 7 / 25,
+              config={"seed": seed, "steps": budget.steering_steps,
+                      "side_offset": stages_drive.SIDE_OFFSET},
+              needs=("synth-steering",)),
         Stage("lane-keeping", "drive unseen synthetic roads in closed loop",
               lambda f: stages_drive.lane_keeping(f, *best_steering(), list(budget.lane_seeds),
                                                   budget.lane_steps),
-              estimate_s=len(budget.lane_seeds) * budget.lane_steps / 15),
+              estimate_s=len(budget.lane_seeds) * budget.lane_steps / 15,
+              config={"roads": list(budget.lane_seeds), "steps": budget.lane_steps},
+              needs=("steering-table",)),
         Stage("carracing", "drive CarRacing-v3 in closed loop on held-out tracks",
-              lambda f: stages_carracing.closed_loop(f, seed,
-                                                     stages_carracing.BUDGETS[budget.name]),
-              estimate_s=stages_carracing.BUDGETS[budget.name].estimate_s),
+              lambda f: stages_carracing.closed_loop(f, seed, carracing),
+              estimate_s=carracing.estimate_s,
+              config={"seed": seed, **dataclasses.asdict(carracing)}),
     ]
 
 

@@ -1,8 +1,13 @@
 """Stages with cached outputs and a live progress display that shows the time left.
 
 Each stage writes into its own folder under the demo run and finishes by writing
-``stage.json`` (its summary and wall time). A stage whose ``stage.json`` exists is skipped on a
-rerun unless ``force`` is set, so an interrupted demo picks up where it stopped.
+``stage.json`` (its summary, wall time and cache key). The key is a hash of everything that
+determines the stage's output: its name, its ``config`` (seed, budget sizes, preset, ...) and
+the keys of the stages it ``needs``, so a change anywhere upstream reaches every stage that
+reads it. A stage whose ``stage.json`` carries the current key is skipped on a rerun unless
+``force`` is set, so an interrupted demo picks up where it stopped; one made with other
+inputs (``--seed 1`` or ``--budget full`` into the same folder) is redone, never reported under
+the new label.
 
 On a terminal, one status line at the top (a tqdm bar over the whole demo in seconds of
 estimated work, redrawn once a second by a background thread) shows the stage, the time spent
@@ -13,6 +18,7 @@ it with ``tqdm.write``. Elsewhere (CI logs) the runner prints one line per stage
 
 from __future__ import annotations
 
+import hashlib
 import json
 import shutil
 import sys
@@ -36,12 +42,50 @@ FACTOR_PRIOR_S = 120.0
 
 @dataclass
 class Stage:
-    """One step of the pipeline; ``estimate_s`` is its expected wall time for the ETA."""
+    """One step of the pipeline; ``estimate_s`` is its expected wall time for the ETA.
+
+    ``config`` (JSON values) holds every input of ``run`` other than the stages it reads, whose
+    names are ``needs``: together they are the stage's cache key.
+    """
 
     name: str
     title: str
     run: Callable[[Path], dict[str, Any]]
     estimate_s: float
+    config: dict[str, Any] = field(default_factory=dict)
+    needs: tuple[str, ...] = ()
+
+
+def stage_keys(stages: list[Stage]) -> list[str]:
+    """Each stage's cache key: a hash of its name, config and the keys of the stages it needs."""
+    keys: dict[str, str] = {}
+    for stage in stages:
+        missing = [name for name in stage.needs if name not in keys]
+        if missing:
+            raise ValueError(f"stage {stage.name!r} needs {missing}, which do not run before it")
+        blob = json.dumps({"stage": stage.name, "config": stage.config,
+                           "needs": {name: keys[name] for name in stage.needs}},
+                          sort_keys=True)
+        keys[stage.name] = hashlib.sha256(blob.encode()).hexdigest()[:16]
+    return [keys[stage.name] for stage in stages]
+
+
+def stale_reason(stage: Stage, key: str, marker: Path) -> str | None:
+    """None when ``marker`` records a finished run of ``stage`` with ``key``; else why not."""
+    if not marker.exists():
+        return "not run yet"
+    saved = json.loads(marker.read_text(encoding="utf-8"))
+    if saved.get("key") == key:
+        return None
+    before = saved.get("config")
+    if before is None:
+        return "made without a cache key"
+    now = json.loads(json.dumps(stage.config))  # tuples as the saved lists
+    changed = sorted(name for name in {*before, *now} if before.get(name) != now.get(name))
+    if changed:
+        return "inputs changed: " + ", ".join(
+            f"{name} {before.get(name)!r} -> {now.get(name)!r}" for name in changed)
+    return f"a stage it reads changed ({', '.join(stage.needs)})"
 
 
 @dataclass
@@ -183,32 +227,38 @@ def run_stages(stages: list[Stage], out_dir: Path, force: bool = False,
     if live is None:
         live = echo is None and sys.stderr.isatty()
     markers = [out_dir / stage.name / "stage.json" for stage in stages]
-    eta = Eta([s.estimate_s for s in stages], [force or not m.exists() for m in markers])
+    keys = stage_keys(stages)
+    reasons = ["--force" if force else stale_reason(stage, key, marker)
+               for stage, key, marker in zip(stages, keys, markers, strict=True)]
+    eta = Eta([s.estimate_s for s in stages], [reason is not None for reason in reasons])
     display = LiveDisplay(eta, len(stages)) if live else None
     if display is not None:
         echo = display.write
     echo = echo or (lambda text: print(text, file=sys.stderr, flush=True))
     try:
-        return _run(stages, out_dir, markers, eta, echo, display)
+        return _run(stages, markers, keys, reasons, eta, echo, display)
     finally:
         if display is not None:
             display.close()
 
 
-def _run(stages: list[Stage], out_dir: Path, markers: list[Path], eta: Eta,
-         echo: Callable[[str], None], display: LiveDisplay | None) -> list[StageOutcome]:
+def _run(stages: list[Stage], markers: list[Path], keys: list[str],
+         reasons: list[str | None], eta: Eta, echo: Callable[[str], None],
+         display: LiveDisplay | None) -> list[StageOutcome]:
     outcomes = []
     started = time.perf_counter()
-    for index, (stage, marker) in enumerate(zip(stages, markers, strict=True)):
+    for index, (stage, marker, key, reason) in enumerate(zip(stages, markers, keys, reasons,
+                                                             strict=True)):
         folder = marker.parent
         head = f"[{index + 1}/{len(stages)}] {stage.title}"
-        if not eta.to_run[index]:
+        if reason is None:
             saved = json.loads(marker.read_text(encoding="utf-8"))
-            echo(f"{head}: done before, skipped")
+            echo(f"{head}: done before with the same inputs, skipped")
             outcomes.append(StageOutcome(stage.name, stage.title, saved["seconds"], True,
                                          saved["summary"], folder))
             continue
-        echo(f"{head} (about {clock(eta.left())} left in the demo)")
+        redo = "" if reason == "not run yet" else f"; redone: {reason}"
+        echo(f"{head} (about {clock(eta.left())} left in the demo{redo})")
         if folder.exists():
             shutil.rmtree(folder)  # a half-done stage from an interrupted run
         folder.mkdir(parents=True)
@@ -217,7 +267,8 @@ def _run(stages: list[Stage], out_dir: Path, markers: list[Path], eta: Eta,
         t0 = time.perf_counter()
         summary = stage.run(folder)
         seconds = time.perf_counter() - t0
-        atomic_write_text(marker, json.dumps({"seconds": seconds, "summary": summary},
+        atomic_write_text(marker, json.dumps({"key": key, "config": stage.config,
+                                              "seconds": seconds, "summary": summary},
                                              indent=1))
         eta.measured[index] = seconds
         if display is not None:
