@@ -95,9 +95,29 @@ def free_port() -> int:
         return probe.getsockname()[1]
 
 
+def connect(port: int, server: subprocess.Popen):
+    """The simulator's raw WebSocket, retried while the server starts."""
+    import websocket
+
+    deadline = time.time() + 30
+    while True:
+        try:
+            return websocket.create_connection(
+                f"ws://127.0.0.1:{port}/socket.io/?EIO=4&transport=websocket", timeout=10)
+        except (ConnectionRefusedError, OSError):
+            if time.time() > deadline or server.poll() is not None:
+                raise
+            time.sleep(0.2)
+
+
+def start_server(checkpoint: Path, port: int, log: Path, *extra: str) -> subprocess.Popen:
+    return subprocess.Popen(
+        [sys.executable, "-m", "roadsight", "drive", "serve", "--model", str(checkpoint),
+         "--port", str(port), *extra], stdout=subprocess.PIPE, stderr=log.open("w"), text=True)
+
+
 def test_raw_websocket_client_gets_one_steer_per_telemetry_frame(checkpoint: Path,
                                                                   tmp_path: Path) -> None:
-    import websocket
     port = free_port()
     frames = 100
     server = subprocess.Popen(
@@ -105,16 +125,7 @@ def test_raw_websocket_client_gets_one_steer_per_telemetry_frame(checkpoint: Pat
          "--port", str(port), "--max-messages", str(frames + 1), "--timeout", "60"],
         stdout=subprocess.PIPE, stderr=(tmp_path / "server.log").open("w"), text=True)
     try:
-        deadline = time.time() + 30
-        while True:
-            try:
-                ws = websocket.create_connection(
-                    f"ws://127.0.0.1:{port}/socket.io/?EIO=4&transport=websocket", timeout=10)
-                break
-            except (ConnectionRefusedError, OSError):
-                if time.time() > deadline or server.poll() is not None:
-                    raise
-                time.sleep(0.2)
+        ws = connect(port, server)
         opened = ws.recv()
         assert opened.startswith("0{") and "sid" in json.loads(opened[1:])
         assert ws.recv() == "40"
@@ -140,3 +151,66 @@ def test_raw_websocket_client_gets_one_steer_per_telemetry_frame(checkpoint: Pat
     assert json.loads(bad_answer[2:]) == ["steer", {"steering_angle": "0.0", "throttle": "0.0"}]
     assert server.returncode == 0, (tmp_path / "server.log").read_text()
     assert f"answered {frames} telemetry messages, rejected 1" in out
+
+
+def test_sigterm_keeps_every_answered_frame_of_a_recording(checkpoint: Path,
+                                                           tmp_path: Path) -> None:
+    """A supervisor stops the server with SIGTERM mid-drive: the recording is complete."""
+    import signal
+
+    port, record, frames = free_port(), tmp_path / "record", 12
+    server = start_server(checkpoint, port, tmp_path / "server.log", "--record", str(record))
+    try:
+        ws = connect(port, server)
+        for _ in range(3):
+            ws.recv()  # open, connect, the first steer
+        for i in range(frames):
+            ws.send("42" + json.dumps(["telemetry", telemetry(i, speed=0.5 * i)]))
+            assert ws.recv().startswith('42["steer"')
+        server.send_signal(signal.SIGTERM)  # the client is still connected
+        out, _ = server.communicate(timeout=30)
+        ws.close()
+    finally:
+        if server.poll() is None:
+            server.kill()
+    assert server.returncode == 0, (tmp_path / "server.log").read_text()
+    assert f"answered {frames} telemetry messages" in out
+    log = read_driving_log(record / "driving_log.csv")
+    assert len(log) == frames
+    assert log.speed.tolist() == [0.5 * i for i in range(frames)]
+    assert all(Path(p).stat().st_size > 0 for p in log.center)
+    assert (record / "driving_log.csv").read_bytes().endswith(b"\n")
+
+
+def test_recorded_rows_are_on_disk_as_they_come(tmp_path: Path) -> None:
+    """Not at the end: a SIGKILL (no clean-up at all) keeps what was answered."""
+    driver = SimulatorDriver(model=build_model(ModelConfig(hidden=8)).eval(),
+                             record_dir=tmp_path)
+    for i in range(3):
+        driver.on_telemetry(telemetry(i, speed=float(i)))
+        assert len(read_driving_log(tmp_path / "driving_log.csv")) == i + 1
+    driver.finish()
+    assert sorted(p.name for p in (tmp_path / "IMG").iterdir()) == [
+        Path(p).name for p in read_driving_log(tmp_path / "driving_log.csv").center]
+
+
+def test_a_recording_continues_an_existing_log_and_cuts_a_partial_last_line(
+        tmp_path: Path) -> None:
+    from roadsight.formats.udacity import DrivingLogAppender, DrivingLogRow, write_driving_log
+
+    (tmp_path / "a.jpg").write_bytes(b"x")
+    row = DrivingLogRow("a.jpg", "a.jpg", "a.jpg", 0.25, 0.5, 0.0, 9.0)
+    path = tmp_path / "driving_log.csv"
+    write_driving_log(path, [row])
+    with path.open("a") as handle:
+        handle.write("a.jpg,a.jpg,a.jpg,0.1,0")  # killed mid-row by something else
+    log = DrivingLogAppender(path)
+    with pytest.warns(UserWarning, match="partial last line"):
+        log.append(row)
+    log.close()
+    assert len(read_driving_log(path)) == 2
+    path.write_text(path.read_text().rstrip("\n"))  # whole row, no final newline: kept
+    log = DrivingLogAppender(path)
+    log.append(row)
+    log.close()
+    assert read_driving_log(path).steering.tolist() == [0.25, 0.25, 0.25]

@@ -203,16 +203,20 @@ def compare(data, config_path, backbone, weights, steps, seed, test, val, device
 @click.option("--port", type=click.IntRange(1, 65535), default=4567, show_default=True,
               help="The simulator connects to port 4567.")
 @click.option("--speed", type=click.FloatRange(min=0), default=9.0, show_default=True,
-              help="Set speed (mph) held by the PI controller.")
+              help="Set speed (mph) held by the PI controller (with --throttle pi).")
 @click.option("--throttle", type=click.Choice(["pi", "model"]), default="pi", show_default=True,
               help="Throttle from the PI speed loop or from the model's throttle output.")
 @click.option("--record", type=click.Path(file_okay=False),
-              help="Save every received frame and the commands as a driving log in this folder.")
-@click.option("--max-messages", type=COUNT, help="Stop after this many telemetry messages.")
+              help="Record every answered frame as a Udacity log in this folder (IMG/ and "
+                   "driving_log.csv, appended row by row, so nothing is lost however the "
+                   "server stops; an existing log is continued).")
+@click.option("--max-messages", type=COUNT,
+              help="Stop after this many telemetry messages (answered or rejected).")
 @click.option("--timeout", "timeout_s", type=click.FloatRange(min=0, min_open=True),
               help="Stop after this many seconds.")
 def serve(model_path, host, port, speed, throttle, record, max_messages, timeout_s) -> None:
-    """Serve the Udacity simulator's autonomous mode (socket.io, Engine.IO 3)."""
+    """Serve the Udacity simulator's autonomous mode (socket.io, Engine.IO 3) until Ctrl-C,
+    SIGTERM, --max-messages or --timeout."""
     import logging
 
     from roadsight import load
@@ -222,7 +226,7 @@ def serve(model_path, host, port, speed, throttle, record, max_messages, timeout
     for chatty in ("socketio", "engineio", "socketio.server", "engineio.server"):
         logging.getLogger(chatty).setLevel(logging.WARNING)  # they log every frame in full
     model = load(model_path)
-    click.echo(f"serving {model_path} on {host}:{port} (Ctrl-C to stop)", err=True)
+    click.echo(f"serving {model_path} on {host}:{port} (Ctrl-C or SIGTERM to stop)", err=True)
     driver = run_serve(model, host=host, port=port, set_speed=speed, throttle=throttle,
                        record_dir=record, max_messages=max_messages, timeout_s=timeout_s)
     click.echo(f"answered {driver.answered} telemetry messages, rejected {driver.rejected}")
