@@ -201,23 +201,29 @@ def val(model_path: str, data: str, split: str, limit: int, out: str | None,
 @click.argument("source", type=click.Path())
 @click.option("--out", default="runs/detect/predict", show_default=True,
               type=click.Path(file_okay=False),
-              help="Writes OUT/data/*.txt (KITTI results) and OUT/images/*.png (drawn).")
+              help="Writes OUT/data/*.txt (KITTI results) and the drawn frames: OUT/images/*.png "
+                   "for images, OUT/<name>.mp4 for a video.")
+@click.option("--video", type=click.Path(dir_okay=False), default=None,
+              help="Write the drawn frames as this .mp4 (a folder of frames: in name order, "
+                   "besides OUT/images; a video SOURCE: instead of OUT/<name>.mp4).")
+@click.option("--fps", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="Frame rate of the written video (default: the source video's own, else "
+                   "10).")
 @click.option("--draw-score", type=click.FloatRange(0, 1), default=0.3, show_default=True,
               help="Draw only boxes at or above this score (all are written to data/).")
 @click.option("--device", default="cpu", show_default=True, help="cpu, cuda or auto.")
-def predict(model_path: str, source: str, out: str, draw_score: float, device: str) -> None:
-    """Detect objects in SOURCE: an image, a folder of images or a KITTI root."""
+def predict(model_path: str, source: str, out: str, video: str | None, fps: float | None,
+            draw_score: float, device: str) -> None:
+    """Detect objects in SOURCE: an image, a folder of images, a KITTI root or a video file
+    (.mp4, .avi, .mov, .mkv)."""
     from roadsight.core.device import resolve_device
     from roadsight.detect.predict import predict_source
     from roadsight.detect.predictor import load_predictor
 
     predictor = load_predictor(model_path, str(resolve_device(device)))
-    count = boxes = 0
-    for _, detection in predict_source(predictor, source, out, draw_score):
-        count += 1
-        boxes += int((detection["scores"] >= draw_score).sum())
-    click.echo(f"{count} images, {boxes} boxes with score >= {draw_score}; wrote {out}/data "
-               f"and {out}/images")
+    run = predict_source(predictor, source, out, draw_score, video=video, fps=fps)
+    click.echo(f"{run.frames} {run.unit}, {run.boxes} boxes with score >= {draw_score}; wrote "
+               + " and ".join(str(path) for path in run.outputs))
 
 
 @group.command(context_settings=CONTEXT)

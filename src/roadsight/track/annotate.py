@@ -18,10 +18,10 @@ import numpy as np
 from PIL import Image, ImageDraw
 
 from roadsight.core.errors import RoadsightError
+from roadsight.formats.video import is_video, read_video
 from roadsight.track.state import FrameTracks, OnlineTracker
 
 IMAGE_SUFFIXES = (".png", ".jpg", ".jpeg", ".bmp")
-VIDEO_SUFFIXES = (".mp4", ".avi", ".mov", ".mkv")
 
 
 def track_colour(track_id: int) -> tuple[int, int, int]:
@@ -40,21 +40,9 @@ def read_frames(source: str | Path) -> Iterator[np.ndarray]:
         for path in paths:
             yield np.asarray(Image.open(path).convert("RGB"))
         return
-    if source.suffix.lower() not in VIDEO_SUFFIXES or not source.is_file():
+    if not is_video(source):
         raise RoadsightError(f"{source}: not a folder of images or a video file")
-    import cv2
-
-    capture = cv2.VideoCapture(str(source))
-    if not capture.isOpened():
-        raise RoadsightError(f"{source}: cannot open the video")
-    try:
-        while True:
-            ok, bgr = capture.read()
-            if not ok:
-                break
-            yield bgr[:, :, ::-1].copy()
-    finally:
-        capture.release()
+    yield from read_video(source)
 
 
 def track_stream(detect: Callable[[np.ndarray], dict[str, np.ndarray]],
