@@ -149,15 +149,17 @@ def train(preset: str, data: str, steps: int | None, batch_size: int | None, lr:
 @click.option("--limit", type=click.IntRange(min=0), default=0, show_default=True,
               help="Only the first N frames (0: all).")
 @click.option("--out", default=None, type=click.Path(file_okay=False),
-              help="Also write the KITTI result files to OUT/data/ and the error gallery "
-                   "(false positives, misses, poor localization, confusions) to OUT/gallery/.")
+              help="Also write the KITTI result files to OUT/data/, the error gallery "
+                   "(false positives, misses, poor localization, confusions) to OUT/gallery/ "
+                   "and the metrics, speed and model size to OUT/val.json.")
 @click.option("--device", default="cpu", show_default=True, help="cpu, cuda or auto.")
 def val(model_path: str, data: str, split: str, limit: int, out: str | None,
         device: str) -> None:
-    """Official KITTI 2D evaluation (AP|R40, AP|R11) of a model, with speed and model size."""
+    """Official KITTI 2D evaluation (AP|R40, AP|R11) of a model, with speed (preprocess,
+    inference, postprocess per image) and model size."""
     from roadsight.core.device import resolve_device
     from roadsight.datasets.detection import DetectionFrames
-    from roadsight.detect.evaluate import Timing, evaluate_predictor
+    from roadsight.detect.evaluate import Timing, evaluate_predictor, speed_line, write_val_json
     from roadsight.detect.predictor import TorchPredictor, load_predictor
     from roadsight.detect.profile import gflops, parameter_count, size_mb
     from roadsight.formats.kitti_object import KittiObjectRoot, write_results
@@ -170,6 +172,15 @@ def val(model_path: str, data: str, split: str, limit: int, out: str | None,
     result, rows = evaluate_predictor(predictor, frames, limit, progress=True, timing=timing)
     click.echo(f"{len(rows)} frames of {data} ({chosen}), model {model_path}, input {w}x{h}")
     click.echo(result.table())
+    speed = timing.summary()
+    click.echo(speed_line(speed, predictor.input_size))
+    size = None
+    if isinstance(predictor, TorchPredictor):
+        model = predictor.model
+        size = {"parameters": parameter_count(model), "gflops": gflops(model),
+                "size_mb": size_mb(model)}
+        click.echo(f"model: {size['parameters'] / 1e6:.2f} M parameters, "
+                   f"{size['gflops']:.1f} GFLOPs, {size['size_mb']:.1f} MB")
     if out:
         from roadsight.detect.gallery import write_gallery
 
@@ -185,14 +196,9 @@ def val(model_path: str, data: str, split: str, limit: int, out: str | None,
         for name, kinds in counts.items():
             click.echo(f"errors {name} (score >= {thresholds[name]:.2f}): "
                        + ", ".join(f"{kind} {n}" for kind, n in kinds.items()))
-        click.echo(f"wrote {out}/data and {out}/gallery")
-    speed = timing.summary()
-    click.echo(f"speed: load {speed['load_ms']:.1f} ms, detect {speed['predict_ms']:.1f} ms "
-               f"(resize + network + NMS) = {speed['fps']:.1f} FPS")
-    if isinstance(predictor, TorchPredictor):
-        model = predictor.model
-        click.echo(f"model: {parameter_count(model) / 1e6:.2f} M parameters, "
-                   f"{gflops(model):.1f} GFLOPs, {size_mb(model):.1f} MB")
+        write_val_json(Path(out) / "val.json", result, speed, model=model_path, data=data,
+                       split=chosen, frames=len(rows), input=f"{w}x{h}", model_size=size)
+        click.echo(f"wrote {out}/data, {out}/gallery and {out}/val.json")
 
 
 @group.command(context_settings=CONTEXT)

@@ -96,10 +96,16 @@ class Detector(nn.Module):
             matches = torch.stack([self.matcher(anchors, t["boxes"], t.get("ignore"))
                                    for t in targets])
             return self.loss(deltas, logits, anchors, matches, targets, self.coder)
+        return self.detections(deltas, logits, anchors,
+                               original_sizes or [passed_size] * len(images))
+
+    def detections(self, deltas: Tensor, logits: Tensor, anchors: Tensor,
+                   sizes: list[tuple[int, int]]) -> list[dict[str, Tensor]]:
+        """Post-processing of :meth:`raw`'s outputs: decode (eq. 3.1), class scores, NMS, and
+        boxes in the pixels of each image's ``(H, W)`` in ``sizes``."""
         boxes = self.decode(deltas, anchors)
         scores = class_scores(logits, self.loss.background)
         detections = self.postprocess(boxes, scores, self.input_size)
-        sizes = original_sizes or [passed_size] * len(detections)
         return [rescale(d, self.input_size, size) for d, size in zip(detections, sizes,
                                                                       strict=True)]
 

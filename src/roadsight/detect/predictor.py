@@ -2,7 +2,10 @@
 
 Both resize every image to the network input, batch, run, post-process with the same
 ``detect.postprocess`` code and map boxes back to each image's own pixels, so predictions
-and evaluations cannot drift apart between the two runtimes.
+and evaluations cannot drift apart between the two runtimes. Calling a predictor runs its
+three phases, which ``detect.evaluate.Timing`` also times one by one (Ultralytics' speed
+line): ``preprocess`` (resize, batch, to the device), ``infer`` (the network) and
+``postprocess`` (decode where the graph does not, scores, NMS, boxes to image pixels).
 """
 
 from __future__ import annotations
@@ -26,12 +29,23 @@ CONFIG_KEY = "roadsight_model_config"
 
 
 class Predictor(Protocol):
-    """Anything that turns RGB uint8 ``H×W×3`` images into per-image detections."""
+    """Anything that turns RGB uint8 ``H×W×3`` images into per-image detections, in three
+    phases: ``postprocess(infer(preprocess(images)), sizes)`` is ``__call__(images)``."""
 
     classes: list[str]
     input_size: tuple[int, int]
 
     def __call__(self, images: Sequence[np.ndarray]) -> list[dict[str, np.ndarray]]: ...
+
+    def preprocess(self, images: Sequence[np.ndarray]) -> Tensor: ...
+
+    def infer(self, x: Tensor) -> object: ...
+
+    def postprocess(self, raw: object, sizes: list[tuple[int, int]]
+                    ) -> list[dict[str, np.ndarray]]: ...
+
+    def synchronize(self) -> None:
+        """Wait for queued device work, so a phase's time is its own (CUDA is asynchronous)."""
 
 
 def to_input(images: Sequence[np.ndarray], input_size: tuple[int, int]) -> Tensor:
@@ -48,6 +62,11 @@ def to_input(images: Sequence[np.ndarray], input_size: tuple[int, int]) -> Tenso
     return torch.cat(batch)
 
 
+def image_sizes(images: Sequence[np.ndarray]) -> list[tuple[int, int]]:
+    """Each image's ``(H, W)``: the pixels its boxes are returned in."""
+    return [tuple(rgb.shape[:2]) for rgb in images]
+
+
 def _numpy(detections: list[dict[str, Tensor]]) -> list[dict[str, np.ndarray]]:
     return [{k: v.detach().cpu().numpy() for k, v in d.items()} for d in detections]
 
@@ -61,11 +80,24 @@ class TorchPredictor:
         self.classes = model.classes
         self.input_size = model.input_size
 
-    @torch.no_grad()
     def __call__(self, images: Sequence[np.ndarray]) -> list[dict[str, np.ndarray]]:
-        x = to_input(images, self.input_size).to(self.device)
-        sizes = [tuple(rgb.shape[:2]) for rgb in images]
-        return _numpy(self.model(x, original_sizes=sizes))
+        return self.postprocess(self.infer(self.preprocess(images)), image_sizes(images))
+
+    def preprocess(self, images: Sequence[np.ndarray]) -> Tensor:
+        return to_input(images, self.input_size).to(self.device)
+
+    @torch.no_grad()
+    def infer(self, x: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        return self.model.raw(x)
+
+    @torch.no_grad()
+    def postprocess(self, raw: tuple[Tensor, Tensor, Tensor], sizes: list[tuple[int, int]]
+                    ) -> list[dict[str, np.ndarray]]:
+        return _numpy(self.model.detections(*raw, sizes))
+
+    def synchronize(self) -> None:
+        if torch.device(self.device).type == "cuda":
+            torch.cuda.synchronize(self.device)
 
 
 def config_from_metadata(meta: Mapping[str, str], path: str | Path) -> ModelConfig:
@@ -99,7 +131,7 @@ class OnnxPredictor:
         self.classes = config.classes
         self.input_size = (config.input_size[1], config.input_size[0])
         self.background = config.loss.background
-        self.postprocess: Postprocess = config.postprocess
+        self.nms: Postprocess = config.postprocess
 
     def raw(self, x: Tensor) -> dict[str, np.ndarray]:
         """Graph outputs ``deltas, logits, boxes`` for an input batch."""
@@ -108,12 +140,24 @@ class OnnxPredictor:
         return dict(zip(names, values, strict=True))
 
     def __call__(self, images: Sequence[np.ndarray]) -> list[dict[str, np.ndarray]]:
-        x = to_input(images, self.input_size)
-        out = self.raw(x)
-        scores = class_scores(torch.from_numpy(out["logits"]), self.background)
-        detections = self.postprocess(torch.from_numpy(out["boxes"]), scores, self.input_size)
-        return _numpy([rescale(d, self.input_size, tuple(rgb.shape[:2]))
-                       for d, rgb in zip(detections, images, strict=True)])
+        return self.postprocess(self.infer(self.preprocess(images)), image_sizes(images))
+
+    def preprocess(self, images: Sequence[np.ndarray]) -> Tensor:
+        return to_input(images, self.input_size)
+
+    def infer(self, x: Tensor) -> dict[str, np.ndarray]:
+        return self.raw(x)
+
+    def postprocess(self, raw: dict[str, np.ndarray], sizes: list[tuple[int, int]]
+                    ) -> list[dict[str, np.ndarray]]:
+        """Scores and NMS here (the graph decodes), in the same code as the PyTorch path."""
+        scores = class_scores(torch.from_numpy(raw["logits"]), self.background)
+        detections = self.nms(torch.from_numpy(raw["boxes"]), scores, self.input_size)
+        return _numpy([rescale(d, self.input_size, size)
+                       for d, size in zip(detections, sizes, strict=True)])
+
+    def synchronize(self) -> None:
+        """ONNX Runtime's CPU provider returns when the run is done."""
 
 
 def load_predictor(path: str | Path, device: str = "cpu") -> Predictor:
