@@ -152,7 +152,8 @@ def train(preset: str, data: str, steps: int | None, batch_size: int | None, lr:
               help="Also write the KITTI result files to OUT/data/, the error gallery "
                    "(false positives, misses, poor localization, confusions) to OUT/gallery/ "
                    "and the metrics, speed and model size to OUT/val.json.")
-@click.option("--device", default="cpu", show_default=True, help="cpu, cuda or auto.")
+@click.option("--device", default="cpu", show_default=True,
+              help="cpu, cuda, cuda:1 or auto (a .pt model; an .onnx one runs on the CPU).")
 def val(model_path: str, data: str, split: str, limit: int, out: str | None,
         device: str) -> None:
     """Official KITTI 2D evaluation (AP|R40, AP|R11) of a model, with speed (preprocess,
@@ -217,7 +218,8 @@ def val(model_path: str, data: str, split: str, limit: int, out: str | None,
                    "10).")
 @click.option("--draw-score", type=click.FloatRange(0, 1), default=0.3, show_default=True,
               help="Draw only boxes at or above this score (all are written to data/).")
-@click.option("--device", default="cpu", show_default=True, help="cpu, cuda or auto.")
+@click.option("--device", default="cpu", show_default=True,
+              help="cpu, cuda, cuda:1 or auto (a .pt model; an .onnx one runs on the CPU).")
 def predict(model_path: str, source: str, out: str, video: str | None, fps: float | None,
             draw_score: float, device: str) -> None:
     """Detect objects in SOURCE: an image, a folder of images, a KITTI root or a video file
