@@ -12,7 +12,8 @@ import click
               show_default=True,
               help="small: about 30 minutes on 2 CPU cores; full: the document's recipes "
                    "(overnight or on a GPU).")
-@click.option("--out", type=click.Path(path_type=Path), default=Path("runs/demo"),
+@click.option("--out", type=click.Path(file_okay=False, path_type=Path),
+              default=Path("runs/demo"),
               show_default=True, help="Folder for every stage's output and report.html.")
 @click.option("--seed", type=int, default=0, show_default=True,
               help="Seed of the synthetic world, of training and of every random choice "
