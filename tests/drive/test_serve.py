@@ -214,3 +214,13 @@ def test_a_recording_continues_an_existing_log_and_cuts_a_partial_last_line(
     log.append(row)
     log.close()
     assert read_driving_log(path).steering.tolist() == [0.25, 0.25, 0.25]
+
+
+def test_a_record_folder_that_cannot_be_made_is_refused_before_serving(tmp_path: Path) -> None:
+    from roadsight.core.errors import RoadsightError
+    from roadsight.drive.serve import serve
+
+    (tmp_path / "IMG").write_text("a file where the image folder goes")
+    with pytest.raises(RoadsightError, match="cannot create the folder"):
+        serve(build_model(ModelConfig(hidden=8)).eval(), port=free_port(), record_dir=tmp_path,
+              timeout_s=5)

@@ -160,6 +160,13 @@ def serve(model, host: str = "127.0.0.1", port: int = 4567, set_speed: float = 9
         raise RoadsightError(f"serving the simulator needs python-socketio 4.6.1, "
                              f"python-engineio 3.13.2 and eventlet ({problem.name} missing)"
                              ) from None
+    if record_dir is not None:
+        images = Path(record_dir) / "IMG"
+        try:  # now, not at the first frame: a failed write there would leave the car unanswered
+            images.mkdir(parents=True, exist_ok=True)
+        except OSError as problem:
+            raise RoadsightError(f"--record: cannot create the folder {images} "
+                                 f"({problem.strerror})") from None
     driver = SimulatorDriver(model=model, controller=PIController(set_speed=set_speed),
                              throttle=throttle,
                              record_dir=Path(record_dir) if record_dir else None)
