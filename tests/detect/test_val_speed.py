@@ -89,10 +89,9 @@ def test_the_phases_of_a_torch_predictor_give_what_calling_it_gives(tiny_config)
             np.testing.assert_allclose(ours[key], theirs[key].numpy(), atol=1e-5)
 
 
-def test_val_prints_the_three_phases_and_writes_them_to_val_json(tiny_kitti, tiny_config,
-                                                                 tmp_path: Path) -> None:
-    import torch
-
+@pytest.fixture
+def checkpoint(tmp_path: Path, tiny_config) -> Path:
+    """An untrained tiny detector's checkpoint (speed and outputs do not need training)."""
     from roadsight.core.checkpoint import save_checkpoint
     from roadsight.core.config import config_to_dict
     from roadsight.detect.config import DetectConfig
@@ -102,9 +101,13 @@ def test_val_prints_the_three_phases_and_writes_them_to_val_json(tiny_kitti, tin
     save_checkpoint(tmp_path / "det.pt", task="detect",
                     config=config_to_dict(DetectConfig(model=config)),
                     model=build_detector(config, weights=None))
-    torch.manual_seed(0)
+    return tmp_path / "det.pt"
+
+
+def test_val_prints_the_three_phases_and_writes_them_to_val_json(tiny_kitti, checkpoint,
+                                                                 tmp_path: Path) -> None:
     result = CliRunner().invoke(main_group, [
-        "detect", "val", "--model", str(tmp_path / "det.pt"), "--data", str(tiny_kitti),
+        "detect", "val", "--model", str(checkpoint), "--data", str(tiny_kitti),
         "--out", str(tmp_path / "out")], catch_exceptions=False)
     assert result.exit_code == 0, result.output
     assert "ms preprocess, " in result.output and "ms inference, " in result.output
@@ -115,3 +118,13 @@ def test_val_prints_the_three_phases_and_writes_them_to_val_json(tiny_kitti, tin
     assert all(speed[k] > 0 for k in ("preprocess_ms", "inference_ms", "postprocess_ms"))
     assert saved["frames"] == 6 and saved["input"] == "96x48"
     assert saved["model_size"]["parameters"] > 0 and "Car" in saved["kitti"]["classes"]
+
+
+def test_val_on_a_split_that_is_missing_says_it_evaluates_every_frame(tiny_kitti,
+                                                                      checkpoint) -> None:
+    result = CliRunner().invoke(main_group, [
+        "detect", "val", "--model", str(checkpoint), "--data", str(tiny_kitti),
+        "--split", "vall", "--limit", "1"], catch_exceptions=False)
+    assert result.exit_code == 0, result.output
+    assert "vall.txt not found: evaluating every frame" in result.stderr
+    assert "(all)" in result.stdout

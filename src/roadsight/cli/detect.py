@@ -157,7 +157,7 @@ def train(preset: str, data: str, steps: int | None, batch_size: int | None, lr:
 def val(model_path: str, data: str, split: str, limit: int, out: str | None,
         device: str) -> None:
     """Official KITTI 2D evaluation (AP|R40, AP|R11) of a model, with speed (preprocess,
-    inference, postprocess per image) and model size."""
+    inference, postprocess per image) and, for a .pt model, its size."""
     from roadsight.core.device import resolve_device
     from roadsight.datasets.detection import DetectionFrames
     from roadsight.detect.evaluate import Timing, evaluate_predictor, speed_line, write_val_json
@@ -167,6 +167,9 @@ def val(model_path: str, data: str, split: str, limit: int, out: str | None,
 
     predictor = load_predictor(model_path, str(resolve_device(device)))
     chosen = split if KittiObjectRoot(data).split_path(split).exists() else "all"
+    if chosen != split:
+        click.echo(f"note: {KittiObjectRoot(data).split_path(split)} not found: evaluating "
+                   "every frame", err=True)
     w, h = predictor.input_size[1], predictor.input_size[0]
     frames = DetectionFrames(data, predictor.classes, [w, h], split=chosen)
     timing = Timing()
