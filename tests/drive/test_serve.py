@@ -224,3 +224,19 @@ def test_a_record_folder_that_cannot_be_made_is_refused_before_serving(tmp_path:
     with pytest.raises(RoadsightError, match="cannot create the folder"):
         serve(build_model(ModelConfig(hidden=8)).eval(), port=free_port(), record_dir=tmp_path,
               timeout_s=5)
+
+
+def test_a_failing_recording_stops_but_the_car_is_still_answered(tmp_path: Path) -> None:
+    driver = SimulatorDriver(model=build_model(ModelConfig(hidden=8)).eval(),
+                             record_dir=tmp_path)
+    driver.on_telemetry(telemetry(0))
+    for image in (tmp_path / "IMG").iterdir():
+        image.unlink()
+    (tmp_path / "IMG").rmdir()
+    (tmp_path / "IMG").write_text("the disk is gone")  # every later image write fails
+    for i in (1, 2):
+        event, payload = driver.on_telemetry(telemetry(i))
+        assert event == "steer" and payload != {"steering_angle": "0.0", "throttle": "0.0"}
+    driver.finish()
+    assert driver.answered == 3 and driver.recording_error
+    assert len((tmp_path / "driving_log.csv").read_text().splitlines()) == 1

@@ -230,6 +230,8 @@ def serve(model_path, host, port, speed, throttle, record, max_messages, timeout
     driver = run_serve(model, host=host, port=port, set_speed=speed, throttle=throttle,
                        record_dir=record, max_messages=max_messages, timeout_s=timeout_s)
     click.echo(f"answered {driver.answered} telemetry messages, rejected {driver.rejected}")
+    if driver.recording_error:
+        click.echo(f"recording stopped early: {driver.recording_error}", err=True)
 
 
 @group.group(context_settings=CONTEXT)

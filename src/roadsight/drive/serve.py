@@ -78,6 +78,7 @@ class SimulatorDriver:
     record_dir: Path | None = None
     answered: int = 0
     rejected: int = 0
+    recording_error: str | None = None
     _log: DrivingLogAppender | None = None
     _start: datetime = field(default_factory=datetime.now)
 
@@ -106,8 +107,17 @@ class SimulatorDriver:
         steering, model_throttle = self.model.step(frame)
         throttle = self.controller.update(speed) if self.throttle == "pi" else model_throttle
         self.answered += 1
-        if self.record_dir is not None:
-            self._record(image_bytes, steering, throttle, speed)
+        if self._log is not None:
+            try:
+                self._record(image_bytes, steering, throttle, speed)
+            except OSError as problem:
+                # The car is answered first: the simulator waits for every answer. The log
+                # keeps its whole rows; later frames are not recorded.
+                LOG.error("recording stopped after %d frames (%s); still driving",
+                          self._log.rows, problem)
+                self.recording_error = f"{problem}"
+                self._log.close()
+                self._log = None
         return "steer", command(steering, throttle)
 
     def _record(self, image: bytes, steering: float, throttle: float, speed: float) -> None:
