@@ -7,7 +7,7 @@ the keys of the stages it ``needs``, so a change anywhere upstream reaches every
 reads it. A stage whose ``stage.json`` carries the current key is skipped on a rerun unless
 ``force`` is set, so an interrupted demo picks up where it stopped; one made with other
 inputs (``--seed 1`` or ``--budget full`` into the same folder) is redone, never reported under
-the new label.
+the new label. Presets are keyed by name: after editing the code or a preset file, ``force``.
 
 On a terminal, one status line at the top (a tqdm bar over the whole demo in seconds of
 estimated work, redrawn once a second by a background thread) shows the stage, the time spent
