@@ -2,13 +2,10 @@
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 from typing import Any
 
 import numpy as np
-
-from roadsight.core.atomic import atomic_write_bytes
 
 TRACKERS = (("SORT", "sort"), ("ours (ByteTrack + OC-SORT recovery)", "bytetrack"))
 TEMPORAL_NAMES = {"FD": "F&D"}
@@ -93,10 +90,9 @@ def _ap_rows(result) -> list[list[Any]]:
 
 def _annotated_clip(path: Path, root, sequence: str, det_dir: Path) -> Path:
     """A GIF of one val sequence: our tracker on ``det_dir``'s detections (boxes, ids, trails)."""
-    from PIL import Image
-
     from roadsight.formats.kitti_object import read_image
     from roadsight.formats.kitti_tracking import read_tracking_results
+    from roadsight.report.video import write_gif
     from roadsight.track.annotate import TrackDrawer
     from roadsight.track.runner import build_tracker
 
@@ -104,15 +100,13 @@ def _annotated_clip(path: Path, root, sequence: str, det_dir: Path) -> Path:
     tracker = build_tracker("bytetrack")
     tracker.reset()
     draw = TrackDrawer()
-    frames = []
     n_frames = root.frame_count(sequence) or int(detections.frame.max()) + 1
-    for frame in range(min(n_frames, 60)):
-        rows = detections.at_frame(frame)
-        tracks = tracker.update(rows.bbox, rows.score, rows.type)
-        rgb = draw(read_image(root.image_path(sequence, frame)), tracks)
-        frames.append(Image.fromarray(rgb).convert("P", palette=Image.Palette.ADAPTIVE))
-    buffer = io.BytesIO()
-    frames[0].save(buffer, format="GIF", save_all=True, append_images=frames[1:], duration=100,
-                   loop=0)
-    atomic_write_bytes(path, buffer.getvalue())
+
+    def frames():
+        for frame in range(min(n_frames, 60)):
+            rows = detections.at_frame(frame)
+            tracks = tracker.update(rows.bbox, rows.score, rows.type)
+            yield draw(read_image(root.image_path(sequence, frame)), tracks)
+
+    write_gif(frames(), path, fps=10.0)
     return path
