@@ -65,8 +65,9 @@ class _Evil:
 def test_pickle_with_code_is_refused(tmp_path):
     path = tmp_path / "evil.pt"
     torch.save({"format": "roadsight", "payload": _Evil()}, path)
-    with pytest.raises(CheckpointError, match="refused to load"):
+    with pytest.raises(CheckpointError, match=r"needs code to load \(__builtin__.print") as refused:
         load_checkpoint(path)
+    assert "weights_only" not in str(refused.value)
     plain = tmp_path / "plain.pkl"
     plain.write_bytes(pickle.dumps(_Evil()))
     with pytest.raises(CheckpointError):
@@ -80,3 +81,25 @@ def test_missing_file_and_foreign_payload(tmp_path):
     torch.save({"state_dict": {}}, foreign)
     with pytest.raises(CheckpointError, match="not a roadsight checkpoint"):
         load_checkpoint(foreign)
+
+
+@pytest.mark.parametrize(("make", "said"), [
+    (lambda p: torch.save(torch.nn.Linear(3, 2).state_dict(), p),
+     "a plain PyTorch file holding a state_dict of 2 tensors (first 'weight')"),
+    (lambda p: torch.save(torch.nn.Sequential(torch.nn.Linear(3, 2)), p),
+     "a pickled Python object that needs code to load (torch.nn.modules.container.Sequential"),
+    (lambda p: torch.save({"state_dict": {}, "epoch": 3}, p),
+     "a plain PyTorch file holding a dict with keys 'state_dict', 'epoch'"),
+    (lambda p: torch.save(torch.zeros(4, 2), p), "holding one tensor of shape (4, 2)"),
+    (lambda p: p.write_bytes(bytes(range(256)) * 4), "not a PyTorch file"),
+    (lambda p: p.write_text("model = resnet18\n"), "a text file, not a PyTorch file"),
+], ids=["state_dict", "whole-module", "training-dict", "tensor", "random-bytes", "text"])
+def test_a_foreign_pt_file_is_described_never_loaded_unsafely(tmp_path, make, said):
+    path = tmp_path / "foreign.pt"
+    make(path)
+    with pytest.raises(CheckpointError) as refused:
+        load_checkpoint(path)
+    message = str(refused.value)
+    assert message.startswith(f"{path}: not a roadsight checkpoint: ")
+    assert said in message
+    assert "weights_only" not in message and "\n" not in message

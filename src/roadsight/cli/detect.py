@@ -7,6 +7,7 @@ from pathlib import Path
 
 import click
 
+from roadsight.cli.model_check import needs_task
 from roadsight.core.errors import RoadsightError
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
@@ -141,7 +142,8 @@ def train(preset: str, data: str, steps: int | None, batch_size: int | None, lr:
 
 @group.command(context_settings=CONTEXT)
 @click.option("--model", "model_path", required=True, type=click.Path(dir_okay=False),
-              help="Checkpoint (.pt) or ONNX export (.onnx).")
+              callback=needs_task("detect", onnx=True),
+              help="Detector checkpoint (.pt) or ONNX export (.onnx).")
 @click.option("--data", required=True, type=click.Path(file_okay=False),
               help="KITTI object root with labels.")
 @click.option("--split", default="val", show_default=True,
@@ -197,7 +199,8 @@ def val(model_path: str, data: str, split: str, limit: int, out: str | None,
 
 @group.command(context_settings=CONTEXT)
 @click.option("--model", "model_path", required=True, type=click.Path(dir_okay=False),
-              help="Checkpoint (.pt) or ONNX export (.onnx).")
+              callback=needs_task("detect", onnx=True),
+              help="Detector checkpoint (.pt) or ONNX export (.onnx).")
 @click.argument("source", type=click.Path())
 @click.option("--out", default="runs/detect/predict", show_default=True,
               type=click.Path(file_okay=False),
@@ -222,7 +225,7 @@ def predict(model_path: str, source: str, out: str, draw_score: float, device: s
 
 @group.command(context_settings=CONTEXT)
 @click.option("--model", "model_path", required=True, type=click.Path(dir_okay=False),
-              help="Checkpoint (.pt) to export.")
+              callback=needs_task("detect"), help="Detector checkpoint (.pt) to export.")
 @click.option("--format", "fmt", type=click.Choice(["onnx"]), default="onnx", show_default=True,
               help="Export format.")
 @click.option("--out", required=True, type=click.Path(dir_okay=False), help="Output file.")

@@ -10,6 +10,7 @@ from pathlib import Path
 
 import click
 
+from roadsight.cli.model_check import needs_task
 from roadsight.core.errors import ConfigError, RoadsightError
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
@@ -122,6 +123,7 @@ def train(data, config_path, backbone, weights, steps, seed, test, val, device, 
 
 @group.command(context_settings=CONTEXT)
 @click.option("--model", "models", multiple=True, required=True,
+              callback=needs_task("drive"),
               type=click.Path(exists=True, dir_okay=False),
               help="Checkpoint(s) (.pt); repeat for one table row per model.")
 @click.option("--data", required=True, type=click.Path(exists=True),
@@ -197,6 +199,7 @@ def compare(data, config_path, backbone, weights, steps, seed, test, val, device
 
 @group.command(context_settings=CONTEXT)
 @click.option("--model", "model_path", required=True, type=click.Path(exists=True, dir_okay=False),
+              callback=needs_task("drive"),
               help="Trained checkpoint (.pt) that steers the car.")
 @click.option("--host", default="127.0.0.1", show_default=True,
               help="Address to bind; loopback unless you mean to expose it.")
@@ -292,6 +295,7 @@ def carracing_train(data, arch, steps, seed, threads, overrides, out, quiet) -> 
 @click.option("--data", required=True, type=click.Path(exists=True),
               help="Demonstrations the model was trained on (folder written by 'collect').")
 @click.option("--model", "model_path", required=True,
+              callback=needs_task("drive"),
               type=click.Path(exists=True, dir_okay=False),
               help="Checkpoint that drives the first iteration (trained on --data).")
 @click.option("--seeds", default="10-39", show_default=True,
@@ -329,6 +333,7 @@ def dagger(data, model_path, seeds, iterations, steps, collect_steps, beta, seed
 
 @carracing.command(name="eval", context_settings=CONTEXT)
 @click.option("--model", "model_path", type=click.Path(exists=True, dir_okay=False),
+              callback=needs_task("drive"),
               help="Checkpoint to drive with (pixels only).")
 @click.option("--expert", is_flag=True, help="Drive the privileged expert instead.")
 @click.option("--seeds", default="1000-1019", show_default=True, help="Held-out tracks.")
@@ -383,6 +388,7 @@ def carracing_eval(model_path, expert, seeds, limit, max_steps, video, json_out)
 
 @group.command(name="closed-loop", context_settings=CONTEXT)
 @click.option("--model", "model_path", type=click.Path(exists=True, dir_okay=False),
+              callback=needs_task("drive"),
               help="Checkpoint trained on synthetic-world recordings.")
 @click.option("--expert", is_flag=True, help="Drive the world's pure-pursuit teacher instead.")
 @click.option("--seeds", default="900-901", show_default=True,
@@ -433,6 +439,7 @@ def bench(backbones, repeats, threads) -> None:
 
 @group.command(context_settings=CONTEXT)
 @click.option("--model", "model_path", required=True,
+              callback=needs_task("drive"),
               type=click.Path(exists=True, dir_okay=False), help="Checkpoint (.pt).")
 @click.option("--data", required=True, type=click.Path(exists=True),
               help="Log whose centre frames to drive through.")

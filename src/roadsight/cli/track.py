@@ -10,6 +10,7 @@ import click
 import numpy as np
 import yaml
 
+from roadsight.cli.model_check import needs_task
 from roadsight.core.atomic import atomic_write_text
 from roadsight.core.errors import RoadsightError
 
@@ -127,7 +128,7 @@ def perturb(gt_dir: Path, out_dir: Path, seqmap: Path | None, drop: float, jitte
 
 @group.command(name="predict")
 @click.option("--model", "model_path", required=True, type=click.Path(dir_okay=False),
-              help="Detector (detect) or temporal detector (video) checkpoint.")
+              callback=needs_task("detect", "video"), help="Detector (detect) or temporal detector (video) checkpoint.")
 @click.argument("source", type=click.Path(exists=True))
 @click.option("--out", required=True, type=click.Path(),
               help="annotated.mp4 (a video) or a folder for numbered PNG frames.")

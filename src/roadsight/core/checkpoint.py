@@ -10,13 +10,15 @@ from __future__ import annotations
 
 import importlib
 import io
-import pickle
+import json
 import zipfile
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
 from roadsight.core.atomic import atomic_write_bytes
 from roadsight.core.errors import CheckpointError
+from roadsight.core.foreign import describe_payload, describe_unloadable
 
 FORMAT = "roadsight"
 VERSION = 1
@@ -28,6 +30,11 @@ MODEL_BUILDERS = {
     "video": "roadsight.video.model:build_from_config",
     "drive": "roadsight.drive.models:build_from_config",
 }
+# What each task's model is, in the words of an error message.
+TASK_MODELS = {"detect": "detector", "video": "temporal detector", "drive": "steering model"}
+# The metadata key under which an ONNX export carries its model config (``detect.export``);
+# only detectors are exported, so a file with it is a detector.
+ONNX_CONFIG_KEY = "roadsight_model_config"
 
 
 def save_checkpoint(path: str | Path, *, task: str, config: dict[str, Any], model: Any,
@@ -71,10 +78,27 @@ def _damaged_member(path: Path) -> str | None:
         return "the zip directory"
 
 
-def load_checkpoint(path: str | Path, task: str | None = None) -> dict[str, Any]:
-    """Load a checkpoint with ``weights_only=True``; refuse foreign, broken or unsafe files."""
+def _read(path: Path, mmap: bool = False) -> dict[str, Any]:
+    """``torch.load(weights_only=True)`` of a roadsight checkpoint; anything else is refused
+    with a line saying what the file is (``core.foreign``), never with torch's advice to
+    load it unsafely."""
     import torch
 
+    try:
+        payload = torch.load(path, map_location="cpu", weights_only=True, mmap=mmap)
+    except Exception:
+        # A refused pickle (UnpicklingError) or a corrupt file failing anywhere inside
+        # torch's zip reader (RuntimeError, EOFError, KeyError, ...): say what the file is.
+        raise CheckpointError(f"{path}: not a roadsight checkpoint: "
+                              f"{describe_unloadable(path)}") from None
+    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
+        raise CheckpointError(f"{path}: not a roadsight checkpoint: "
+                              f"{describe_payload(payload)}")
+    return payload
+
+
+def load_checkpoint(path: str | Path, task: str | None = None) -> dict[str, Any]:
+    """Load a checkpoint with ``weights_only=True``; refuse foreign, broken or unsafe files."""
     path = Path(path)
     if not path.is_file():
         raise CheckpointError(f"{path}: checkpoint not found")
@@ -82,20 +106,7 @@ def load_checkpoint(path: str | Path, task: str | None = None) -> dict[str, Any]
     if damaged:
         raise CheckpointError(f"{path}: corrupt checkpoint (CRC mismatch in {damaged}: the "
                               f"file changed after it was written)")
-    try:
-        payload = torch.load(path, map_location="cpu", weights_only=True)
-    except pickle.UnpicklingError as problem:
-        first = str(problem).strip().splitlines()[0] if str(problem).strip() else "unsafe"
-        raise CheckpointError(f"{path}: refused to load (not a plain-weights checkpoint: "
-                              f"{first})") from None
-    except Exception as problem:
-        # A corrupt file can fail anywhere inside torch's zip reader or its weights-only
-        # unpickler (RuntimeError, EOFError, KeyError, IndexError, TypeError, ...): all of
-        # them mean the same thing to the user.
-        raise CheckpointError(f"{path}: not a readable checkpoint (truncated or corrupt: "
-                              f"{type(problem).__name__})") from None
-    if not isinstance(payload, dict) or payload.get("format") != FORMAT:
-        raise CheckpointError(f"{path}: not a roadsight checkpoint")
+    payload = _read(path)
     if payload.get("version") != VERSION:
         raise CheckpointError(f"{path}: checkpoint version {payload.get('version')} is not "
                               f"supported (expected {VERSION})")
@@ -120,3 +131,55 @@ def load_model(path: str | Path, task: str | None = None) -> Any:
         raise CheckpointError(f"{path}: weights do not fit the model built from its config "
                               f"({str(problem).splitlines()[0]})") from None
     return model.eval()
+
+
+def _onnx_task(path: Path) -> str:
+    """The task of an ONNX file from its metadata (``detect.export`` writes it)."""
+    try:
+        import onnx
+    except ImportError:
+        raise CheckpointError(f"{path}: reading ONNX models needs the onnx package "
+                              "(pip install onnx)") from None
+    try:
+        meta = {e.key: e.value for e in onnx.load(str(path), load_external_data=False)
+                .metadata_props}
+    except Exception:  # onnx raises protobuf's untyped DecodeError on a foreign file
+        raise CheckpointError(f"{path}: not an ONNX model (cannot be parsed)") from None
+    if ONNX_CONFIG_KEY not in meta:
+        raise CheckpointError(f"{path}: an ONNX model not exported by roadsight (no "
+                              f"{ONNX_CONFIG_KEY} in its metadata)")
+    try:
+        json.loads(meta[ONNX_CONFIG_KEY])
+    except ValueError:
+        raise CheckpointError(f"{path}: damaged ONNX metadata ({ONNX_CONFIG_KEY} is not "
+                              "JSON)") from None
+    return "detect"
+
+
+def _named(task: str) -> str:
+    return f"{task!r} ({TASK_MODELS.get(task, 'unknown task')})"
+
+
+def require_task(path: str | Path, tasks: str | Sequence[str], onnx: bool = False) -> str:
+    """Check, before any work, that ``path`` is a model of one of ``tasks``; return its task.
+
+    Cheap: a checkpoint is memory-mapped and only its header fields are read; an ONNX file
+    (accepted only with ``onnx=True``) is judged by its metadata. The refusal is one line
+    naming the file, what it is and what the command needs.
+    """
+    path = Path(path)
+    wanted = (tasks,) if isinstance(tasks, str) else tuple(tasks)
+    needs = " or ".join(_named(t) for t in wanted)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: model file not found")
+    if path.suffix.lower() == ".onnx":
+        if not onnx:
+            raise CheckpointError(f"{path}: an ONNX export; this command needs a roadsight "
+                                  f"checkpoint (.pt) of task {needs}")
+        task = _onnx_task(path)
+    else:
+        task = _read(path, mmap=zipfile.is_zipfile(path)).get("task")
+    if task not in wanted:
+        raise CheckpointError(f"{path}: a checkpoint of task {_named(str(task))}, but this "
+                              f"command needs task {needs}")
+    return task

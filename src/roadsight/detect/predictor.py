@@ -17,12 +17,13 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 
+from roadsight.core.checkpoint import ONNX_CONFIG_KEY
 from roadsight.core.errors import RoadsightError
 from roadsight.detect.config import ModelConfig
 from roadsight.detect.model import Detector, rescale
 from roadsight.detect.postprocess import Postprocess, class_scores
 
-CONFIG_KEY = "roadsight_model_config"
+CONFIG_KEY = ONNX_CONFIG_KEY  # the ONNX metadata key of the model config
 
 
 class Predictor(Protocol):
