@@ -128,7 +128,8 @@ def perturb(gt_dir: Path, out_dir: Path, seqmap: Path | None, drop: float, jitte
 
 @group.command(name="predict")
 @click.option("--model", "model_path", required=True, type=click.Path(dir_okay=False),
-              callback=needs_task("detect", "video"), help="Detector (detect) or temporal detector (video) checkpoint.")
+              callback=needs_task("detect", "video"),
+              help="Detector (detect) or temporal detector (video) checkpoint.")
 @click.argument("source", type=click.Path(exists=True))
 @click.option("--out", required=True, type=click.Path(),
               help="annotated.mp4 (a video) or a folder for numbered PNG frames.")

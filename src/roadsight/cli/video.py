@@ -20,7 +20,8 @@ def group() -> None:
 
 @group.command(context_settings=CONTEXT)
 @click.option("--detector", "detector_path", required=True, type=click.Path(dir_okay=False),
-              callback=needs_task("detect"), help="Trained detector checkpoint (roadsight detect train); it stays frozen.")
+              callback=needs_task("detect"),
+              help="Trained detector checkpoint (roadsight detect train); it stays frozen.")
 @click.option("--data", required=True, type=click.Path(file_okay=False),
               help="KITTI tracking root with image_02/, label_02/ and the split seqmaps "
                    "evaluate_tracking.seqmap.{training_minus_val,val}.")
@@ -56,9 +57,11 @@ def train(detector_path: str, data: str, preset: str, steps: int | None, device:
 
 @group.command(context_settings=CONTEXT)
 @click.option("--detector", "detector_path", required=True, type=click.Path(dir_okay=False),
-              callback=needs_task("detect"), help="The frozen detector: scored alone as the Base row.")
+              callback=needs_task("detect"),
+              help="The frozen detector: scored alone as the Base row.")
 @click.option("--model", "models", multiple=True, type=click.Path(dir_okay=False),
-              callback=needs_task("video"), help="Video checkpoint(s) to score beside Base (repeatable), named by variant.")
+              callback=needs_task("video"),
+              help="Video checkpoint(s) to score beside Base (repeatable), named by variant.")
 @click.option("--data", required=True, type=click.Path(file_okay=False),
               help="KITTI tracking root with images and labels.")
 @click.option("--split", default="val", show_default=True,
@@ -93,7 +96,8 @@ def val(detector_path: str, models: tuple[str, ...], data: str, split: str,
 
 @group.command(context_settings=CONTEXT)
 @click.option("--model", "model_path", required=True, type=click.Path(dir_okay=False),
-              callback=needs_task("video", "detect"), help="Video checkpoint, or a detector checkpoint (then: Base).")
+              callback=needs_task("video", "detect"),
+              help="Video checkpoint, or a detector checkpoint (then: Base).")
 @click.option("--data", required=True, type=click.Path(file_okay=False),
               help="KITTI tracking root with image_02/.")
 @click.option("--split", default="val", show_default=True,

@@ -51,7 +51,7 @@ def _pickle_globals(data: bytes) -> list[str]:
                 names.append(f"{strings[-2]}.{strings[-1]}")
             elif isinstance(arg, str):
                 strings.append(arg)
-    except Exception:  # noqa: BLE001 - a damaged pickle: report the globals seen so far
+    except Exception:  # a damaged pickle: report the globals seen so far
         pass
     return names
 
