@@ -95,3 +95,16 @@ def test_predict_runs_and_draws_on_real_kitti_frames(trained, shared_data, tmp_p
     assert read_image(drawn[0]).shape == original.shape
     results = read_results(tmp_path / "data" / f"{drawn[0].stem}.txt")
     assert (results.bbox[:, 2] <= original.shape[1]).all()
+
+
+def test_kmeans_anchors_on_too_few_boxes_say_how_many_and_what_to_do(tiny_kitti, tmp_path,
+                                                                     capsys) -> None:
+    with pytest.raises(SystemExit) as stop:
+        main(["detect", "train", "--data", str(tiny_kitti), "--steps", "1", "--weights", "none",
+              "--out", str(tmp_path / "run"), "model.anchors=null", "model.classes=[Car]",
+              "model.input_size=[96,48]", "model.anchors_k=30"])
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and len(err.strip().splitlines()) == 1
+    assert "need at least 30 boxes (model.anchors_k=30)" in err
+    assert "the 6 frames used hold" in err and "lower model.anchors_k" in err
+    assert not (tmp_path / "run").exists()

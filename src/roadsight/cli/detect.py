@@ -49,19 +49,15 @@ def anchors(data: str, k: int, distance: str, preset: str, split: str, save: str
     """k-means anchor shapes (w, h in network-input pixels) from the ground-truth boxes."""
     from roadsight.core.config import save_config
     from roadsight.datasets.detection import DetectionFrames
-    from roadsight.detect.anchors import anchors_kmeans, mean_best_iou
+    from roadsight.detect.anchors import mean_best_iou
     from roadsight.detect.config import load_detect_config
-    from roadsight.detect.train import label_sizes
+    from roadsight.detect.train import kmeans_anchors
     from roadsight.formats.kitti_object import KittiObjectRoot
 
     config = load_detect_config(preset)
     chosen = split if KittiObjectRoot(data).split_path(split).exists() else "all"
     frames = DetectionFrames(data, config.model.classes, config.model.input_size, split=chosen)
-    sizes = label_sizes(frames)
-    if len(sizes) < k:
-        raise RoadsightError(f"{data}: {len(sizes)} boxes of {config.model.classes}; "
-                             f"k-means needs at least {k}")
-    shapes = anchors_kmeans(sizes, k, distance, seed)
+    sizes, shapes = kmeans_anchors(frames, k, distance, seed, k_name="--k")
     w, h = config.model.input_size
     click.echo(f"# {k} anchors from {len(sizes)} boxes in {len(frames)} frames ({chosen}), "
                f"input {w}x{h}, distance {distance}; mean best IoU "

@@ -17,6 +17,7 @@ import numpy as np
 import torch
 
 from roadsight.core.config import config_to_dict
+from roadsight.core.errors import ConfigError
 from roadsight.core.seeding import seed_everything
 from roadsight.core.trainer import FitResult, fit
 from roadsight.datasets.detection import DetectionBatches, DetectionFrames
@@ -41,6 +42,20 @@ def label_sizes(frames: DetectionFrames) -> np.ndarray:
         sizes.append(np.stack([(box[:, 2] - box[:, 0]) * frames.width / w,
                                (box[:, 3] - box[:, 1]) * frames.height / h], axis=1))
     return np.concatenate(sizes) if sizes else np.empty((0, 2))
+
+
+def kmeans_anchors(frames: DetectionFrames, k: int, distance: str = "iou", seed: int = 0,
+                   k_name: str = "model.anchors_k") -> tuple[np.ndarray, np.ndarray]:
+    """(box sizes, k-means anchor shapes) of ``frames``' labels; too few boxes is a user error
+    that says how many there are, how many are needed and what to change."""
+    sizes = label_sizes(frames)
+    if len(sizes) < k:
+        raise ConfigError(
+            f"{frames.root.root}: k-means anchors need at least {k} boxes ({k_name}={k}), but "
+            f"the {len(frames)} frames used hold {len(sizes)} boxes of "
+            f"{', '.join(frames.classes)}: label more frames, lower {k_name}, or give the "
+            f"anchors (model.anchors, e.g. from a larger set with `roadsight detect anchors`)")
+    return sizes, anchors_kmeans(sizes, k, distance, seed)
 
 
 def lr_lambda(config: DetectConfig):
@@ -89,8 +104,7 @@ def train(config: DetectConfig, data: str | Path, run_dir: str | Path, *, resume
     train_frames = _frames(config, Path(data), config.data.train_split)
     val_frames = _frames(config, Path(data), config.data.val_split)
     if config.model.anchors is None:
-        shapes = anchors_kmeans(label_sizes(train_frames), config.model.anchors_k,
-                                seed=config.seed)
+        _, shapes = kmeans_anchors(train_frames, config.model.anchors_k, seed=config.seed)
         config = replace(config, model=replace(config.model, anchors=np.round(shapes, 2)
                                                .tolist()))
     model = build_detector(config.model)
