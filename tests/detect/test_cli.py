@@ -108,3 +108,38 @@ def test_kmeans_anchors_on_too_few_boxes_say_how_many_and_what_to_do(tiny_kitti,
     assert "need at least 30 boxes (model.anchors_k=30)" in err
     assert "the 6 frames used hold" in err and "lower model.anchors_k" in err
     assert not (tmp_path / "run").exists()
+
+
+def test_resume_refuses_an_override_that_changes_the_model(trained, tiny_kitti, tmp_path,
+                                                           capsys) -> None:
+    import shutil
+
+    run_dir = tmp_path / "run"
+    shutil.copytree(trained, run_dir)
+    before = {p: p.read_bytes() for p in (run_dir / "config.yaml",
+                                          run_dir / "checkpoints" / "last.pt")}
+    with pytest.raises(SystemExit) as stop:
+        main(["detect", "train", "--data", str(tiny_kitti), "--out", str(run_dir), "--resume",
+              "--steps", "3", "--lr", "0.5", "model.input_size=[128,64]", "loop.log_every=2"])
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and len(err.strip().splitlines()) == 1
+    assert "model.input_size: [96, 48] -> [128, 64]" in err and "optim.lr" in err
+    assert "loop.steps:" not in err and "loop.log_every:" not in err
+    assert all(p.read_bytes() == data for p, data in before.items())
+
+
+def test_resume_accepts_more_steps_and_another_cadence(trained, tiny_kitti, tmp_path) -> None:
+    import shutil
+
+    run_dir = tmp_path / "run"
+    shutil.copytree(trained, run_dir)
+    text = run("detect", "train", "--data", str(tiny_kitti), "--out", str(run_dir), "--resume",
+               "--steps", "3", "--device", "cpu", "loop.log_every=2")
+    assert "step 3" in text
+
+
+@pytest.mark.parametrize("argv", [["detect", "train"], ["video", "train"], ["drive", "train"],
+                                  ["drive", "carracing", "train"]])
+def test_every_resume_option_says_what_may_change(argv) -> None:
+    text = " ".join(run(*argv, "--help").split())
+    assert "--resume" in text and "loop.steps, loop.log_every" in text and "refused" in text
