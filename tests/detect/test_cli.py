@@ -66,12 +66,52 @@ def test_predict_writes_results_and_drawings(trained, tiny_kitti, tmp_path) -> N
 
 def test_export_then_predict_with_onnx_runtime(trained, tiny_kitti, tmp_path) -> None:
     onnx_path = tmp_path / "m.onnx"
-    run("detect", "export", "--model", str(trained / "checkpoints" / "last.pt"),
-        "--out", str(onnx_path), "--int8", "--calib", str(tiny_kitti), "--calib-frames", "2")
-    assert onnx_path.exists() and onnx_path.with_suffix(".int8.onnx").exists()
+    text = run("detect", "export", "--model", str(trained / "checkpoints" / "last.pt"),
+               "--out", str(onnx_path))
+    assert f"wrote {onnx_path} (onnx fp32" in text
     image = next((tiny_kitti / "training" / "image_2").glob("*.png"))
     run("detect", "predict", "--model", str(onnx_path), str(image), "--out", str(tmp_path / "p"))
     assert (tmp_path / "p" / "data" / f"{image.stem}.txt").exists()
+
+
+def test_int8_export_writes_the_int8_model_to_out_and_nothing_else(trained, tiny_kitti,
+                                                                  tmp_path) -> None:
+    import onnx
+
+    out = tmp_path / "x.onnx"
+    text = run("detect", "export", "--model", str(trained / "checkpoints" / "last.pt"),
+               "--out", str(out), "--int8", "--calib", str(tiny_kitti), "--calib-frames", "2")
+    assert f"wrote {out} (onnx static INT8" in text
+    assert [p.name for p in tmp_path.iterdir()] == ["x.onnx"]
+    ops = {node.op_type for node in onnx.load(str(out)).graph.node}
+    assert "QuantizeLinear" in ops and "DequantizeLinear" in ops
+
+
+@pytest.mark.parametrize(("extra", "said"), [
+    (["--int8", "--calib", "EMPTY"], "EMPTY: no images"),
+    (["--int8", "--calib", "EMPTY", "--opset", "12"], "--int8 needs --opset 13 or more"),
+    (["--int8"], "--int8 needs --calib"),
+    (["--calib", "EMPTY"], "--calib is only used with --int8"),
+], ids=["empty-calib", "old-opset", "no-calib", "calib-without-int8"])
+def test_export_checks_every_input_before_writing_anything(trained, tmp_path, capsys, extra,
+                                                           said) -> None:
+    empty = tmp_path / "empty"
+    empty.mkdir()
+    out = tmp_path / "x.onnx"
+    with pytest.raises(SystemExit) as stop:
+        main(["detect", "export", "--model", str(trained / "checkpoints" / "last.pt"),
+              "--out", str(out), *[str(empty) if a == "EMPTY" else a for a in extra]])
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and said.replace("EMPTY", str(empty)) in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["empty"]
+
+
+def test_export_out_must_be_an_onnx_file(trained, tmp_path, capsys) -> None:
+    with pytest.raises(SystemExit) as stop:
+        main(["detect", "export", "--model", str(trained / "checkpoints" / "last.pt"),
+              "--out", str(tmp_path / "model.pt")])
+    assert stop.value.code == 2 and "name an .onnx file" in capsys.readouterr().err
+    assert not list(tmp_path.iterdir())
 
 
 def test_unknown_preset_is_a_one_line_error(tiny_kitti, capsys) -> None:

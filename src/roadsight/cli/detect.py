@@ -224,11 +224,14 @@ def predict(model_path: str, source: str, out: str, draw_score: float, device: s
               callback=needs_task("detect"), help="Detector checkpoint (.pt) to export.")
 @click.option("--format", "fmt", type=click.Choice(["onnx"]), default="onnx", show_default=True,
               help="Export format.")
-@click.option("--out", required=True, type=click.Path(dir_okay=False), help="Output file.")
-@click.option("--opset", type=click.IntRange(min=1), default=17, show_default=True,
-              help="ONNX opset version.")
-@click.option("--int8", is_flag=True, help="Also quantize to static INT8 (needs --calib); "
-                                          "writes OUT with .int8.onnx.")
+@click.option("--out", required=True, type=click.Path(dir_okay=False),
+              help="The .onnx file to write: the INT8 model with --int8, else the fp32 one.")
+@click.option("--opset", type=click.IntRange(10, 23), default=17, show_default=True,
+              help="ONNX opset version: 10 (the anchor grid's Range) to 23 (torch's newest); "
+                   "13 or more with --int8 (per-channel weights).")
+@click.option("--int8", is_flag=True, help="Write a static INT8 model (needs --calib) to OUT "
+                                          "instead of the fp32 one (its intermediate stays in "
+                                          "a temporary folder).")
 @click.option("--calib", type=click.Path(file_okay=False), default=None,
               help="KITTI root or image folder whose frames calibrate the INT8 ranges.")
 @click.option("--calib-frames", type=click.IntRange(min=1), default=64, show_default=True,
@@ -237,25 +240,41 @@ def predict(model_path: str, source: str, out: str, draw_score: float, device: s
 def export(model_path: str, fmt: str, out: str, opset: int, int8: bool, calib: str | None,
            calib_frames: int) -> None:
     """Export to ONNX: input B×3×H×W float in [0, 1] at the trained size (dynamic batch);
-    decoding in the graph, NMS outside (roadsight runs it; see detect/export.py)."""
+    decoding in the graph, NMS outside (roadsight runs it; see detect/export.py). Every input
+    is checked before anything is written; on failure OUT is not created."""
+    import tempfile
+
     from roadsight.core.checkpoint import load_checkpoint, load_model
     from roadsight.core.config import config_to_dict
     from roadsight.detect.export import export_onnx, quantize_int8
     from roadsight.detect.model import model_config_of
     from roadsight.detect.predict import image_sources, read_any_image
 
+    if Path(out).suffix.lower() != ".onnx":
+        raise RoadsightError(f"--out {out}: name an .onnx file (detect val and predict tell "
+                             "an ONNX model by its suffix)")
     if int8 and not calib:
         raise RoadsightError("--int8 needs --calib DATA_DIR (frames to calibrate on)")
-    model = load_model(model_path, task="detect")
-    config = config_to_dict(model_config_of(load_checkpoint(model_path, "detect")["config"]))
-    path = export_onnx(model, config, out, opset)
-    click.echo(f"wrote {path} ({fmt}, opset {opset})")
+    if int8 and opset < 13:
+        raise RoadsightError(f"--int8 needs --opset 13 or more (per-channel INT8 weights), "
+                             f"not {opset}")
+    if calib and not int8:
+        raise RoadsightError("--calib is only used with --int8")
+    frames = []
     if int8:
         # Spread over the folder, not its first frames: one drive's first seconds are not
         # representative of the ranges the rest needs.
         sources = image_sources(calib)
         frames = [read_any_image(p)
                   for p in sources[::max(1, len(sources) // calib_frames)][:calib_frames]]
-        target = Path(out).with_suffix(".int8.onnx")
-        quantize_int8(path, target, frames, model.input_size)
-        click.echo(f"wrote {target} (static INT8, {len(frames)} calibration frames)")
+    model = load_model(model_path, task="detect")
+    config = config_to_dict(model_config_of(load_checkpoint(model_path, "detect")["config"]))
+    if not int8:
+        export_onnx(model, config, out, opset)
+        click.echo(f"wrote {out} ({fmt} fp32, opset {opset})")
+        return
+    with tempfile.TemporaryDirectory(prefix="roadsight-export-") as tmp:
+        fp32 = export_onnx(model, config, Path(tmp) / "fp32.onnx", opset)
+        quantize_int8(fp32, out, frames, model.input_size)
+    click.echo(f"wrote {out} ({fmt} static INT8, opset {opset}, {len(frames)} calibration "
+               f"frames)")
