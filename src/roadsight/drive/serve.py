@@ -8,11 +8,6 @@ degrees, ``throttle``, ``speed`` in mph, ``image`` a base64 JPEG) and waits for 
 answer before the next frame (lock-step); an empty payload means manual driving and is
 answered with ``manual``. A malformed message is logged and answered with a safe ``steer``
 of 0, 0: the car stops steering rather than the server dying.
-
-A recording (``record_dir``) is written as the drive goes: each frame's JPEG atomically, then
-its row appended to ``driving_log.csv`` (whole rows only), before the answer leaves. So a
-server stopped any way (Ctrl-C, SIGTERM from a supervisor, even SIGKILL) keeps every frame
-it answered. SIGTERM stops it the same clean way as Ctrl-C.
 """
 
 from __future__ import annotations
@@ -21,8 +16,6 @@ import base64
 import binascii
 import logging
 import math
-import signal
-import threading
 import warnings
 from dataclasses import dataclass, field
 from datetime import datetime, timedelta
@@ -31,16 +24,15 @@ from pathlib import Path
 from roadsight.core.atomic import atomic_write_bytes
 from roadsight.core.errors import FormatError, RoadsightError
 from roadsight.formats.udacity import (
-    DrivingLogAppender,
     DrivingLogRow,
     decode_jpeg,
     udacity_image_name,
+    write_driving_log,
 )
 
 LOG = logging.getLogger("roadsight.drive.serve")
 MAX_IMAGE_BYTES = 2_000_000  # a 320x160 JPEG is ~15 kB; anything this large is not a frame
 SAFE_STEER = {"steering_angle": "0.0", "throttle": "0.0"}
-SIGNAL_POLL_S = 0.2  # how soon a SIGINT / SIGTERM stops the server
 
 
 def command(steering: float, throttle: float) -> dict[str, str]:
@@ -78,12 +70,8 @@ class SimulatorDriver:
     record_dir: Path | None = None
     answered: int = 0
     rejected: int = 0
-    _log: DrivingLogAppender | None = None
+    _rows: list[DrivingLogRow] = field(default_factory=list)
     _start: datetime = field(default_factory=datetime.now)
-
-    def __post_init__(self) -> None:
-        if self.record_dir is not None:
-            self._log = DrivingLogAppender(self.record_dir / "driving_log.csv")
 
     def reset(self) -> None:
         """A new connection is a new drive: fresh recurrent state and speed integral."""
@@ -113,15 +101,15 @@ class SimulatorDriver:
     def _record(self, image: bytes, steering: float, throttle: float, speed: float) -> None:
         when = self._start + timedelta(milliseconds=100 * self.answered)
         name = udacity_image_name("center", when)
-        atomic_write_bytes(self.record_dir / "IMG" / name, image)  # the image before its row
+        atomic_write_bytes(self.record_dir / "IMG" / name, image)
         path = f"IMG/{name}"
-        self._log.append(DrivingLogRow(path, path, path, float(steering), float(throttle),
-                                       0.0, float(speed)))  # centre camera in all three
+        self._rows.append(DrivingLogRow(path, path, path, float(steering), float(throttle),
+                                        0.0, float(speed)))
 
     def finish(self) -> None:
-        """Close the recording (every row is on disk already)."""
-        if self._log is not None:
-            self._log.close()
+        """Write the recorded drive as a driving_log.csv (centre camera in all three columns)."""
+        if self.record_dir is not None and self._rows:
+            write_driving_log(self.record_dir / "driving_log.csv", self._rows)
 
 
 def parse_telemetry(data: object) -> tuple[float, bytes]:
@@ -190,44 +178,14 @@ def serve(model, host: str = "127.0.0.1", port: int = 4567, set_speed: float = 9
         raise RoadsightError(f"cannot listen on {host}:{port} ({problem.strerror})") from None
     LOG.info("listening on %s:%d", host, port)
     server = eventlet.spawn(eventlet.wsgi.server, listener, app, log_output=False)
-    stopped = _stop_on_signals()
     try:
         with eventlet.Timeout(timeout_s, False):
-            while not done.ready() and not stopped.signals:
-                # The handlers only note the signal: raising inside the hub or a handler's
-                # greenlet can be swallowed there and leave the server hanging.
-                with eventlet.Timeout(SIGNAL_POLL_S, False):
-                    done.wait()
-        if stopped.signals:
-            LOG.info("stopping on %s", signal.Signals(stopped.signals[0]).name)
+            done.wait()
         eventlet.sleep(0.2)  # let the last answer leave before closing
+    except KeyboardInterrupt:
+        pass
     finally:
-        stopped.restore()
         server.kill()
         listener.close()
         driver.finish()
     return driver
-
-
-@dataclass
-class _Signals:
-    """SIGINT (Ctrl-C) and SIGTERM (what supervisors, ``kill`` and ``docker stop`` send)
-    both stop the server the same clean way; ``signals`` lists those received."""
-
-    previous: dict[int, object] = field(default_factory=dict)
-    signals: list[int] = field(default_factory=list)
-
-    def restore(self) -> None:
-        for number, handler in self.previous.items():
-            signal.signal(number, signal.SIG_DFL if handler is None else handler)
-
-
-def _stop_on_signals() -> _Signals:
-    """Note SIGINT / SIGTERM instead of dying; Python sets handlers on the main thread only
-    (elsewhere the caller owns the signals)."""
-    stopped = _Signals()
-    if threading.current_thread() is threading.main_thread():
-        for number in (signal.SIGINT, signal.SIGTERM):
-            stopped.previous[number] = signal.signal(
-                number, lambda signum, frame: stopped.signals.append(signum))
-    return stopped

@@ -173,73 +173,9 @@ def write_driving_log(path: str | Path, rows: Sequence[DrivingLogRow],
         if header:
             writer.writerow(DRIVING_LOG_COLUMNS)
         for row in rows:
-            writer.writerow(_fields(row))
-
-
-def _fields(row: DrivingLogRow) -> list[str]:
-    return [row.center, row.left, row.right, repr(float(row.steering)),
-            repr(float(row.throttle)), repr(float(row.brake)), repr(float(row.speed))]
-
-
-class DrivingLogAppender:
-    """Appends rows to a ``driving_log.csv`` as they come, for a recorder that may be killed.
-
-    The simulator's own recorder appends too, so a killed recording keeps every frame it
-    answered. Each row is one ``write`` of the whole line on an ``O_APPEND`` file, then
-    ``fsync``: a process killed between rows leaves whole rows only, and a short write (a full
-    disk) is cut back off before the error is raised. The file is created with the first row
-    (the reader refuses a log without rows); an existing log is continued, after cutting off a
-    partial last line that something else (a power cut) left. No header, like
-    :func:`write_driving_log`.
-    """
-
-    def __init__(self, path: str | Path) -> None:
-        self.path = Path(path)
-        self.rows = 0
-        self._fd: int | None = None
-
-    def append(self, row: DrivingLogRow) -> None:
-        buffer = io.StringIO()
-        csv.writer(buffer, lineterminator="\n").writerow(_fields(row))
-        data = buffer.getvalue().encode("utf-8")
-        if self._fd is None:
-            self._fd = self._open()
-        size = os.fstat(self._fd).st_size
-        if os.write(self._fd, data) != len(data):
-            os.ftruncate(self._fd, size)
-            raise OSError(f"{self.path}: short write (disk full?); the row was not recorded")
-        os.fsync(self._fd)
-        self.rows += 1
-
-    def _open(self) -> int:
-        self.path.parent.mkdir(parents=True, exist_ok=True)
-        fd = os.open(self.path, os.O_RDWR | os.O_APPEND | os.O_CREAT, 0o666)
-        size = os.fstat(fd).st_size
-        if size and os.pread(fd, 1, size - 1) != b"\n":  # the rare case reads the file
-            with self.path.open("rb") as handle:
-                text = handle.read()
-            keep = text.rfind(b"\n") + 1
-            if _complete_row(text[keep:]):  # written by hand or another tool: keep it
-                os.write(fd, b"\n")
-            else:
-                warnings.warn(f"{self.path}: cut off a partial last line ({size - keep} "
-                              "bytes) before appending", stacklevel=3)
-                os.ftruncate(fd, keep)
-        return fd
-
-    def close(self) -> None:
-        if self._fd is not None:
-            os.close(self._fd)
-            self._fd = None
-
-
-def _complete_row(line: bytes) -> bool:
-    """A last line without its newline that still holds the 7 columns, numbers last."""
-    fields_ = line.decode("utf-8", "replace").strip().split(",")
-    try:
-        return len(fields_) >= 7 and all(math.isfinite(float(v)) for v in fields_[3:7])
-    except ValueError:
-        return False
+            writer.writerow([row.center, row.left, row.right, repr(float(row.steering)),
+                             repr(float(row.throttle)), repr(float(row.brake)),
+                             repr(float(row.speed))])
 
 
 def read_driving_log(path: str | Path, skip_missing: bool = False) -> DrivingLog:
