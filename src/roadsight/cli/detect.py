@@ -9,6 +9,7 @@ import click
 
 from roadsight.cli.model_check import needs_task
 from roadsight.core.errors import RoadsightError
+from roadsight.core.resume import RESUME_HELP
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
 PRESET_HELP = ("Preset name from configs/detect (e.g. squeezenet-v1, vgg16-3tap) or a YAML "
@@ -90,7 +91,7 @@ def anchors(data: str, k: int, distance: str, preset: str, split: str, save: str
                                            "(default: the preset's name).")
 @click.option("--out", "run_dir", default=None, type=click.Path(file_okay=False),
               help="Run folder (overrides --name).")
-@click.option("--resume", is_flag=True, help="Continue the run in the run folder exactly.")
+@click.option("--resume", is_flag=True, help=RESUME_HELP)
 @click.option("--seed", type=int, default=None, help="Seed of data order, augmentation, init.")
 @click.argument("overrides", nargs=-1)
 def train(preset: str, data: str, steps: int | None, batch_size: int | None, lr: float | None,

@@ -12,6 +12,7 @@ import click
 
 from roadsight.cli.model_check import needs_task
 from roadsight.core.errors import ConfigError, RoadsightError
+from roadsight.core.resume import RESUME_HELP
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
 # Counts and shares are checked by click, before anything is loaded or created.
@@ -98,7 +99,7 @@ def _common_train_options(function):
               help="Training feedback for l2fb / l2fbskip: ground truth or own prediction.")
 @click.option("--out", type=click.Path(file_okay=False), help="Run folder "
               "(default runs/drive/<arch>).")
-@click.option("--resume", is_flag=True, help="Continue the run in --out bit for bit.")
+@click.option("--resume", is_flag=True, help=RESUME_HELP)
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def train(data, config_path, backbone, weights, steps, seed, test, val, device, threads,
           skip_missing, overrides, arch, feedback, out, resume, quiet) -> None:
@@ -263,19 +264,24 @@ def collect(out, seeds, steps, recovery, seed) -> None:
 @click.option("--threads", type=COUNT, help="torch CPU threads.")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
               help="Override any config field.")
-@click.option("--out", type=click.Path(file_okay=False), help="Run folder.")
+@click.option("--out", type=click.Path(file_okay=False), help="Run folder "
+              "(default runs/drive/carracing/ARCH).")
+@click.option("--resume", is_flag=True, help=RESUME_HELP)
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-def carracing_train(data, arch, steps, seed, threads, overrides, out, quiet) -> None:
+def carracing_train(data, arch, steps, seed, threads, overrides, out, resume, quiet) -> None:
     """Train on CarRacing frames (96x96, the status bar blanked but for the speedometer;
     configs/drive/carracing.yaml)."""
     import dataclasses
 
     from roadsight.core.config import apply_overrides
+    from roadsight.core.resume import resume_base
     from roadsight.drive.carracing import default_config
+    from roadsight.drive.config import DriveConfig
     from roadsight.drive.models import parse_arch
     from roadsight.drive.train import train as run_train
 
-    config = default_config()
+    run_dir = Path(out) if out else Path("runs/drive/carracing") / arch
+    config = resume_base(run_dir, DriveConfig, default_config()) if resume else default_config()
     arch_name, feedback = parse_arch(arch)
     config = dataclasses.replace(
         config, data=data, model=dataclasses.replace(config.model, arch=arch_name,
@@ -283,8 +289,7 @@ def carracing_train(data, arch, steps, seed, threads, overrides, out, quiet) -> 
         seed=config.seed if seed is None else seed, threads=threads,
         loop=config.loop if steps is None else dataclasses.replace(config.loop, steps=steps))
     config = apply_overrides(config, list(overrides))
-    run_dir = Path(out) if out else Path("runs/drive/carracing") / arch
-    result = run_train(config, run_dir, progress=not quiet)
+    result = run_train(config, run_dir, resume=resume, progress=not quiet)
     click.echo(f"run: {run_dir}")
     if result.test is not None:
         s = result.test.steering

@@ -8,6 +8,7 @@ from pathlib import Path
 import click
 
 from roadsight.cli.model_check import needs_task
+from roadsight.core.resume import RESUME_HELP
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
 
@@ -33,7 +34,7 @@ def group() -> None:
 @click.option("--name", default=None, help="Run goes to runs/video/NAME (default: preset).")
 @click.option("--out", "run_dir", default=None, type=click.Path(file_okay=False),
               help="Run folder (overrides --name).")
-@click.option("--resume", is_flag=True, help="Continue the run in the run folder exactly.")
+@click.option("--resume", is_flag=True, help=RESUME_HELP)
 @click.argument("overrides", nargs=-1)
 def train(detector_path: str, data: str, preset: str, steps: int | None, device: str,
           name: str | None, run_dir: str | None, resume: bool,
@@ -41,13 +42,17 @@ def train(detector_path: str, data: str, preset: str, steps: int | None, device:
     """Train the temporal part on clips; OVERRIDES are key=value edits (data.clip_length=4)."""
     from roadsight.core.config import apply_overrides
     from roadsight.core.device import resolve_device
-    from roadsight.video.config import load_video_config
+    from roadsight.core.resume import resume_base
+    from roadsight.video.config import VideoConfig, load_video_config
     from roadsight.video.train import train as run_training
 
-    config = apply_overrides(load_video_config(preset), list(overrides))
+    folder = Path(run_dir) if run_dir else Path("runs/video") / (name or Path(preset).stem)
+    config = load_video_config(preset)
+    if resume:
+        config = resume_base(folder, VideoConfig, config)
+    config = apply_overrides(config, list(overrides))
     if steps is not None:
         config = dataclasses.replace(config, loop=dataclasses.replace(config.loop, steps=steps))
-    folder = Path(run_dir) if run_dir else Path("runs/video") / (name or Path(preset).stem)
     result, _ = run_training(config, detector_path, data, folder, resume=resume,
                              device=str(resolve_device(device)))
     click.echo(f"run: {folder}  step {result.step}  last: {result.last_path}")

@@ -116,6 +116,15 @@ def load_checkpoint(path: str | Path, task: str | None = None) -> dict[str, Any]
     return payload
 
 
+def peek_checkpoint(path: str | Path) -> dict[str, Any]:
+    """A roadsight checkpoint memory-mapped: its task, config and step cost no weight reads
+    (no CRC check either: ``load_checkpoint`` does that when the weights are used)."""
+    path = Path(path)
+    if not path.is_file():
+        raise CheckpointError(f"{path}: checkpoint not found")
+    return _read(path, mmap=zipfile.is_zipfile(path))
+
+
 def load_model(path: str | Path, task: str | None = None) -> Any:
     """Rebuild the model saved in ``path`` from its config and load its weights (eval mode)."""
     payload = load_checkpoint(path, task)
@@ -178,7 +187,7 @@ def require_task(path: str | Path, tasks: str | Sequence[str], onnx: bool = Fals
                                   f"checkpoint (.pt) of task {needs}")
         task = _onnx_task(path)
     else:
-        task = _read(path, mmap=zipfile.is_zipfile(path)).get("task")
+        task = peek_checkpoint(path).get("task")
     if task not in wanted:
         raise CheckpointError(f"{path}: a checkpoint of task {_named(str(task))}, but this "
                               f"command needs task {needs}")

@@ -14,6 +14,7 @@ from roadsight.core.atomic import atomic_write_text
 from roadsight.core.config import config_to_dict
 from roadsight.core.device import resolve_device
 from roadsight.core.errors import ConfigError, RoadsightError
+from roadsight.core.resume import check_resume
 from roadsight.core.seeding import seed_everything
 from roadsight.core.trainer import FitResult, fit
 from roadsight.datasets.steering import FrameStore, SteeringSequences, time_split
@@ -93,6 +94,8 @@ def train(config: DriveConfig, run_dir: str | Path, resume: bool = False,
     """Train on the first block of the log, validate on the next, test on the last."""
     config = resolve_config(config)
     run_dir = Path(run_dir)
+    if resume:
+        check_resume(run_dir, config_to_dict(config))
     train_log, val_log, test_log = load_data(config)
     device = resolve_device(config.device)
     if config.threads is not None:

@@ -22,6 +22,7 @@ import torch
 from roadsight.core.checkpoint import load_checkpoint
 from roadsight.core.config import config_to_dict
 from roadsight.core.errors import RoadsightError
+from roadsight.core.resume import check_resume
 from roadsight.core.seeding import seed_everything
 from roadsight.core.trainer import FitResult, fit
 from roadsight.datasets.clips import ClipBatches, TrackingClips
@@ -113,6 +114,10 @@ def train(config: VideoConfig, detector_path: str | Path, data: str | Path,
     model = TemporalDetector(detector, config.model)
     train_seqs = split_sequences(data, config.data.train_split)
     val_seqs = split_sequences(data, config.data.val_split)
+    full = {**config_to_dict(replace(config)), "detector": detector_config,
+            "detector_checkpoint": str(detector_path)}
+    if resume:
+        check_resume(run_dir, full)
     m = detector_config.get("model", detector_config)
     clips = TrackingClips(data, list(train_seqs), m["classes"], m["input_size"],
                           config.data.clip_length, train_seqs, config.data.cache_mb)
@@ -125,8 +130,6 @@ def train(config: VideoConfig, detector_path: str | Path, data: str | Path,
     optimizer = torch.optim.Adam(trainable, lr=config.optim.lr,
                                  weight_decay=config.optim.weight_decay)
     scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lr_factor(config))
-    full = {**config_to_dict(replace(config)), "detector": detector_config,
-            "detector_checkpoint": str(detector_path)}
 
     def evaluate(net) -> dict[str, float]:
         return evaluate_temporal(net, data, list(val_seqs), device, val_seqs)
