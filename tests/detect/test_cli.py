@@ -183,3 +183,21 @@ def test_resume_accepts_more_steps_and_another_cadence(trained, tiny_kitti, tmp_
 def test_every_resume_option_says_what_may_change(argv) -> None:
     text = " ".join(run(*argv, "--help").split())
     assert "--resume" in text and "loop.steps, loop.log_every" in text and "refused" in text
+
+
+@pytest.mark.parametrize(("override", "key"), [
+    ("model.input_size=[0,0]", "model.input_size"), ("model.input_size=[1248]", "model.input_size"),
+    ("model.classes=[]", "model.classes"), ("model.classes=[Bus]", "model.classes"),
+    ("model.classes=[car]", "model.classes"), ("model.anchors_k=0", "model.anchors_k"),
+    ("optim.batch_size=0", "optim.batch_size"), ("optim.lr=-1", "optim.lr"),
+    ("model.postprocess.nms_iou=2", "model.postprocess.nms_iou"),
+])
+def test_train_refuses_a_broken_config_before_reading_data(tiny_kitti, tmp_path, capsys,
+                                                          override, key) -> None:
+    with pytest.raises(SystemExit) as stop:
+        main(["detect", "train", "--data", str(tiny_kitti), "--steps", "1", "--weights", "none",
+              "--out", str(tmp_path / "run"), "model.input_size=[96,48]", "model.anchors=null",
+              override])
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and err.startswith(f"error: {key}:"), err
+    assert len(err.strip().splitlines()) == 1 and not (tmp_path / "run").exists()

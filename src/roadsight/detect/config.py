@@ -121,3 +121,45 @@ def preset_path(name: str | Path) -> Path:
 def load_detect_config(name: str | Path) -> DetectConfig:
     """Load a preset by name or a YAML path into a :class:`DetectConfig`."""
     return load_config(DetectConfig, preset_path(name))
+
+
+def check_detect_config(config: DetectConfig) -> DetectConfig:
+    """Refuse values that would crash deep inside torch or train a meaningless model, before
+    any data is read: each problem is a one-line ``ConfigError`` naming the key."""
+    from roadsight.metrics.kitti_object_rules import EVALUATED_CLASSES
+
+    m, o, p = config.model, config.optim, config.model.postprocess
+    if len(m.input_size) != 2 or min(m.input_size) < 32:
+        raise ConfigError(f"model.input_size: {m.input_size} is not [width, height] of at "
+                          "least 32 pixels each")
+    if not m.classes or len(set(m.classes)) != len(m.classes):
+        raise ConfigError(f"model.classes: {m.classes} must name one or more distinct classes")
+    unknown = [c for c in m.classes if c not in EVALUATED_CLASSES]
+    if unknown:
+        raise ConfigError(f"model.classes: {unknown} not among the classes the KITTI 2D "
+                          f"protocol evaluates ({', '.join(EVALUATED_CLASSES)}, as spelt)")
+    if m.anchors is None and m.anchors_k < 1:
+        raise ConfigError(f"model.anchors_k: {m.anchors_k}; k-means needs at least 1 anchor")
+    if m.anchors is not None and (not m.anchors or any(len(a) != 2 or min(a) <= 0
+                                                      for a in m.anchors)):
+        raise ConfigError(f"model.anchors: expected [[w, h], ...] with w, h > 0, got "
+                          f"{m.anchors}")
+    checks = [("optim.batch_size", o.batch_size >= 1), ("optim.lr", o.lr > 0),
+              ("optim.lr_step", o.lr_step >= 1), ("optim.lr_gamma", o.lr_gamma > 0),
+              ("optim.warmup_steps", o.warmup_steps >= 0),
+              ("model.head_dropout", 0 <= m.head_dropout < 1),
+              ("model.postprocess.nms_iou", 0 < p.nms_iou <= 1),
+              ("model.postprocess.score_threshold", 0 <= p.score_threshold < 1),
+              ("model.postprocess.pre_nms_top_k", p.pre_nms_top_k >= 1),
+              ("model.postprocess.max_detections", p.max_detections >= 1),
+              ("data.val_max_frames", config.data.val_max_frames >= 0),
+              ("data.min_height", config.data.min_height >= 0),
+              ("data.cache_mb", config.data.cache_mb >= 0)]
+    for key, ok in checks:
+        if not ok:
+            section, _, name = key.rpartition(".")
+            node = config
+            for part in section.split("."):
+                node = getattr(node, part)
+            raise ConfigError(f"{key}: {getattr(node, name)!r} is out of range")
+    return config

@@ -18,11 +18,12 @@ import torch
 
 from roadsight.core.config import config_to_dict
 from roadsight.core.errors import ConfigError
+from roadsight.core.resume import check_resume
 from roadsight.core.seeding import seed_everything
 from roadsight.core.trainer import FitResult, fit
 from roadsight.datasets.detection import DetectionBatches, DetectionFrames
 from roadsight.detect.anchors import anchors_kmeans
-from roadsight.detect.config import DetectConfig
+from roadsight.detect.config import DetectConfig, check_detect_config
 from roadsight.detect.evaluate import evaluate_predictor, metrics_of
 from roadsight.detect.model import build_detector
 from roadsight.detect.predictor import TorchPredictor
@@ -100,6 +101,9 @@ def _frames(config: DetectConfig, data: Path, split: str) -> DetectionFrames:
 def train(config: DetectConfig, data: str | Path, run_dir: str | Path, *, resume: bool = False,
           device: str = "cpu", progress: bool = True) -> tuple[FitResult, DetectConfig]:
     """Train on ``data``'s train split (all frames without one); evaluate on its val split."""
+    check_detect_config(config)
+    if resume:
+        check_resume(run_dir, config_to_dict(config))
     seed_everything(config.seed)
     train_frames = _frames(config, Path(data), config.data.train_split)
     val_frames = _frames(config, Path(data), config.data.val_split)
