@@ -186,6 +186,7 @@ def compare(data, config_path, backbone, weights, steps, seed, test, val, device
     """Train and score all seven rows of Table 5.1 with the same budget, seed and test block."""
     from roadsight.drive.compare import compare as run_compare
     from roadsight.drive.compare import format_table
+    from roadsight.drive.models import TABLE_ROWS
 
     config = _config(config_path, overrides, data=data, backbone=backbone, weights=weights,
                      steps=steps, seed=seed, test=test, val=val, device=device,
@@ -193,6 +194,10 @@ def compare(data, config_path, backbone, weights, steps, seed, test, val, device
     if not config.test:
         raise RoadsightError("compare needs a held-out block: --test must be > 0")
     chosen = [r.strip() for r in rows.split(",")] if rows else None
+    unknown = [r for r in chosen or [] if r not in [row[0] for row in TABLE_ROWS]]
+    if unknown:
+        raise RoadsightError(f"--rows: unknown row(s) {', '.join(map(repr, unknown))}; the rows "
+                             f"are {', '.join(row[0] for row in TABLE_ROWS)}")
     table = run_compare(config, out, chosen, progress=not quiet)
     click.echo(format_table(table))
     click.echo(f"written: {Path(out) / 'table.txt'}")
@@ -449,7 +454,7 @@ def bench(backbones, repeats, threads) -> None:
 @click.option("--data", required=True, type=click.Path(exists=True),
               help="Log whose centre frames to drive through.")
 @click.option("--out", required=True, type=click.Path(dir_okay=False),
-              help="Video to write: NAME.mp4 (mp4v) or, for any other name, an animated GIF.")
+              help="Video to write: NAME.mp4 (mp4v) or NAME.gif (animated GIF).")
 @click.option("--last", type=LAST_SHARE, default=0.2, show_default=True,
               help="Use the last fraction of rows (the default test block).")
 @click.option("--max-frames", type=COUNT, default=300, show_default=True,
@@ -463,6 +468,8 @@ def predict(model_path, data, out, last, max_frames) -> None:
     from roadsight.drive.overlay import write_comparison
     from roadsight.formats.udacity import read_camera_image, read_steering_log
 
+    if Path(out).suffix.lower() not in (".mp4", ".gif"):
+        raise RoadsightError(f"--out {out}: name a .mp4 or .gif file")
     log = read_steering_log(data)
     log = log[round(len(log) * (1 - last)):][:max_frames]
     model = load(model_path)

@@ -37,3 +37,21 @@ class DriveConfig:
     optim: OptimConfig = dataclasses.field(default_factory=OptimConfig)
     loop: LoopConfig = dataclasses.field(
         default_factory=lambda: LoopConfig(steps=3000, log_every=50, checkpoint_every=500))
+
+
+def check_drive_config(config: DriveConfig) -> DriveConfig:
+    """Refuse counts, sizes and rates that would fail deep inside numpy or torch (or train
+    nothing), before the log is read: one ``ConfigError`` naming the key."""
+    from roadsight.core.errors import ConfigError
+
+    s, o = config.sequences, config.optim
+    if len(s.frame_size) != 2 or min(s.frame_size) < 8:
+        raise ConfigError(f"sequences.frame_size: {list(s.frame_size)} is not [height, width] "
+                          "of at least 8 pixels each")
+    for key, value, ok in (("sequences.sequences", s.sequences, s.sequences >= 1),
+                           ("sequences.frames", s.frames, s.frames >= 1),
+                           ("optim.lr", o.lr, o.lr > 0),
+                           ("optim.weight_decay", o.weight_decay, o.weight_decay >= 0)):
+        if not ok:
+            raise ConfigError(f"{key}: {value!r} is out of range")
+    return config

@@ -18,7 +18,7 @@ from roadsight.core.resume import check_resume
 from roadsight.core.seeding import seed_everything
 from roadsight.core.trainer import FitResult, fit
 from roadsight.datasets.steering import FrameStore, SteeringSequences, time_split
-from roadsight.drive.config import DriveConfig
+from roadsight.drive.config import DriveConfig, check_drive_config
 from roadsight.drive.evaluate import OpenLoopResult, evaluate_open_loop
 from roadsight.drive.models import (
     SteeringModel,
@@ -45,6 +45,7 @@ class TrainResult:
 
 def resolve_config(config: DriveConfig) -> DriveConfig:
     """Make the config self-consistent before it is saved (the saved one rebuilds the model)."""
+    check_drive_config(config)
     model = check_model_config(dataclasses.replace(
         config.model, frame_size=tuple(config.sequences.frame_size)))
     if model.backbone.name == "vgg16" and model.backbone.weights is None:
