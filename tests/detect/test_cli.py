@@ -201,3 +201,35 @@ def test_train_refuses_a_broken_config_before_reading_data(tiny_kitti, tmp_path,
     err = capsys.readouterr().err
     assert stop.value.code == 2 and err.startswith(f"error: {key}:"), err
     assert len(err.strip().splitlines()) == 1 and not (tmp_path / "run").exists()
+
+
+@pytest.mark.parametrize(("make", "said"), [
+    (lambda p: __import__("torch").save(__import__("torch").nn.Sequential(), p),
+     "a pickled Python object that needs code to load (torch.nn.modules.container.Sequential"),
+    (lambda p: p.write_text("squeezenet\n"), "a text file, not a PyTorch file"),
+    (lambda p: __import__("roadsight.core.checkpoint", fromlist=["x"]).save_checkpoint(
+        p, task="drive", config={}, model=__import__("torch").nn.Linear(1, 1)),
+     "a roadsight 'drive' checkpoint"),
+], ids=["pickled-module", "text", "roadsight-checkpoint"])
+def test_train_weights_that_are_not_a_state_dict_say_what_they_are(tiny_kitti, tmp_path, capsys,
+                                                                   make, said) -> None:
+    weights = tmp_path / "w.pt"
+    make(weights)
+    with pytest.raises(SystemExit) as stop:
+        main(["detect", "train", "--data", str(tiny_kitti), "--steps", "1", "--weights",
+              str(weights), "--out", str(tmp_path / "run"), "model.input_size=[96,48]"])
+    err = capsys.readouterr().err
+    assert stop.value.code == 2 and len(err.strip().splitlines()) == 1, err
+    assert f"{weights}: not a backbone state dict" in err and said in err
+    assert "weights_only" not in err
+
+
+def test_train_help_states_defaults_that_match_the_presets() -> None:
+    from roadsight.detect.config import load_detect_config
+
+    text = " ".join(run("detect", "train", "--help").split())
+    fast, document = load_detect_config("synth-cpu-10m"), load_detect_config("squeezenet-v1")
+    assert f"the document's presets {document.loop.steps}, synth-cpu-10m {fast.loop.steps}" \
+        in text.replace("synth- cpu", "synth-cpu")
+    assert f"the document's {document.optim.batch_size}" in text
+    assert fast.model.backbone.weights is None and "none in synth-cpu-*" in text

@@ -78,14 +78,18 @@ def anchors(data: str, k: int, distance: str, preset: str, split: str, save: str
               help="KITTI object root; trains on ImageSets/train.txt, validates on val.txt "
                    "(every frame for a missing split).")
 @click.option("--steps", type=click.IntRange(min=1), default=None,
-              help="Optimizer steps (preset: 50000).")
+              help="Optimizer steps (default: the preset's loop.steps; the document's "
+                   "presets 50000, synth-cpu-10m 600).")
 @click.option("--batch-size", type=click.IntRange(min=1), default=None,
-              help="Images per step (preset: 20).")
+              help="Images per step (default: the preset's optim.batch_size; the "
+                   "document's 20).")
 @click.option("--lr", type=click.FloatRange(min=0, min_open=True), default=None,
-              help="Base learning rate (preset: 0.01).")
+              help="Base learning rate (default: the preset's optim.lr; the document's "
+                   "0.01).")
 @click.option("--weights", default=None,
               help="Backbone start: imagenet (torchvision weights API), none, or a state-dict "
-                   "PATH. Default: the preset's (imagenet).")
+                   "PATH. Default: the preset's (imagenet in the document's presets, none in "
+                   "synth-cpu-*).")
 @click.option("--device", default="auto", show_default=True, help="cpu, cuda, cuda:1 or auto.")
 @click.option("--name", default=None, help="Run name: the run goes to runs/detect/NAME "
                                            "(default: the preset's name).")

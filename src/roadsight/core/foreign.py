@@ -89,6 +89,29 @@ def describe_unloadable(path: Path) -> str:
     if code:
         shown = ", ".join(code[:3]) + (", ..." if len(code) > 3 else "")
         return (f"a pickled Python object that needs code to load ({shown}), e.g. a whole "
-                f"model saved with torch.save(model); roadsight reads only weights and a "
-                f"config, so it does not load it")
+                f"model saved with torch.save(model); loading it would run that code, so "
+                f"roadsight does not (save model.state_dict() instead)")
     return "a PyTorch file that is truncated or corrupt"
+
+
+def read_state_dict(path: str | Path, expected: str) -> dict[str, Any]:
+    """A plain ``torch.save``'d state dict (``--weights PATH``), loaded with
+    ``weights_only=True``; anything else is one line saying what the file is instead."""
+    import torch
+
+    from roadsight.core.errors import RoadsightError
+
+    path = Path(path)
+    if not path.is_file():
+        raise RoadsightError(f"{path}: no such file (expected {expected})")
+    try:
+        state = torch.load(path, map_location="cpu", weights_only=True)
+    except Exception:  # refused pickle or corrupt file: say what it is
+        raise RoadsightError(f"{path}: not {expected}: {describe_unloadable(path)}") from None
+    if isinstance(state, dict) and state.get("format") == "roadsight":
+        raise RoadsightError(f"{path}: not {expected}: a roadsight {state.get('task')!r} "
+                             "checkpoint (weights of a whole model, with its config)")
+    if not isinstance(state, dict) or not all(isinstance(v, torch.Tensor)
+                                              for v in state.values()):
+        raise RoadsightError(f"{path}: not {expected}: {describe_payload(state)}")
+    return state

@@ -126,13 +126,9 @@ def torchvision_state_dict(arch: str) -> dict[str, Tensor]:
 
 def state_dict_file(path: str | Path) -> dict[str, Tensor]:
     """A state dict saved with ``torch.save`` (a plain dict of tensors)."""
-    try:
-        state = torch.load(path, map_location="cpu", weights_only=True)
-    except (OSError, RuntimeError, EOFError) as problem:
-        raise RoadsightError(f"{path}: cannot read backbone weights ({problem})") from None
-    if not isinstance(state, dict) or not all(isinstance(v, Tensor) for v in state.values()):
-        raise RoadsightError(f"{path}: not a state dict of tensors")
-    return state
+    from roadsight.core.foreign import read_state_dict
+
+    return read_state_dict(path, "a backbone state dict (a plain dict of tensors)")
 
 
 def pretrained_state(arch: str, weights: str | None) -> dict[str, Tensor] | None:

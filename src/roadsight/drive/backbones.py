@@ -175,15 +175,9 @@ class VGG16Fc1(_Cropped):
 def vgg16_state_dict(weights: str) -> dict[str, torch.Tensor]:
     """ImageNet VGG16 weights from torchvision's cache/download, or from a file."""
     if weights != "imagenet":
-        path = Path(weights)
-        if not path.is_file():
-            raise RoadsightError(f"--weights {weights}: no such file (expected a torchvision "
-                                 "vgg16 state dict, e.g. " + VGG16_FILE + ")")
-        try:
-            return torch.load(path, map_location="cpu", weights_only=True)
-        except Exception as problem:  # torch raises many types for a bad file
-            raise RoadsightError(f"--weights {weights}: not a loadable state dict "
-                                 f"({type(problem).__name__})") from None
+        from roadsight.core.foreign import read_state_dict
+
+        return read_state_dict(weights, "a torchvision vgg16 state dict, e.g. " + VGG16_FILE)
     from torchvision.models import VGG16_Weights
 
     try:
