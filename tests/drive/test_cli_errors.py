@@ -64,3 +64,15 @@ def test_predict_refuses_a_video_name_it_cannot_write(log, tmp_path, capsys) -> 
     err = _refused(["drive", "predict", "--model", str(model), "--data", str(log), "--out",
                     str(tmp_path / "x.avi")], capsys)
     assert "name a .mp4 or .gif file" in err and not (tmp_path / "x.avi").exists()
+
+
+@pytest.mark.parametrize(("extra", "said"), [
+    (["--video", "VIDEO.mp4"], "name a .gif file"),
+    (["--limit", "50", "--max-steps", "10"], "--max-steps 10 is below --limit 50"),
+], ids=["video-suffix", "max-steps-below-limit"])
+def test_carracing_eval_checks_its_options_before_driving(tmp_path, capsys, extra,
+                                                          said) -> None:
+    video = tmp_path / "VIDEO.mp4"
+    err = _refused(["drive", "carracing", "eval", "--expert", "--seeds", "0",
+                    *[str(video) if a == "VIDEO.mp4" else a for a in extra]], capsys)
+    assert said in err and not video.exists()

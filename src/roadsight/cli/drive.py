@@ -351,7 +351,8 @@ def dagger(data, model_path, seeds, iterations, steps, collect_steps, beta, seed
               help="The registered time limit at which return and completion are reported.")
 @click.option("--max-steps", type=COUNT, default=2000, show_default=True,
               help="Drive on to this many steps for the second completion figure.")
-@click.option("--video", type=click.Path(dir_okay=False), help="GIF of the first episode.")
+@click.option("--video", type=click.Path(dir_okay=False),
+              help="Animated GIF (NAME.gif) of the first episode.")
 @click.option("--json", "json_out", type=click.Path(dir_okay=False), help="Write scores.")
 def carracing_eval(model_path, expert, seeds, limit, max_steps, video, json_out) -> None:
     """Closed-loop scores on held-out tracks: return, completion, laps, autonomy, smoothness."""
@@ -370,6 +371,12 @@ def carracing_eval(model_path, expert, seeds, limit, max_steps, video, json_out)
 
     if expert == bool(model_path):
         raise RoadsightError("give exactly one of --model PATH or --expert")
+    if max_steps < limit:
+        raise RoadsightError(f"--max-steps {max_steps} is below --limit {limit}: the episode "
+                             "must reach the time limit to be scored at it")
+    if video and Path(video).suffix.lower() != ".gif":
+        raise RoadsightError(f"--video {video}: name a .gif file (the episode is written as an "
+                             "animated GIF)")
     if expert:
         teacher = PurePursuitExpert()
         policy, reset = (lambda obs, env: teacher.action(env)), (lambda: None)
