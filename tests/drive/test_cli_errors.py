@@ -76,3 +76,18 @@ def test_carracing_eval_checks_its_options_before_driving(tmp_path, capsys, extr
     err = _refused(["drive", "carracing", "eval", "--expert", "--seeds", "0",
                     *[str(video) if a == "VIDEO.mp4" else a for a in extra]], capsys)
     assert said in err and not video.exists()
+
+
+def test_train_default_run_folder_is_the_one_its_help_names(log, tmp_path, monkeypatch) -> None:
+    from click.testing import CliRunner
+
+    from roadsight.cli.main import main_group
+
+    text = " ".join(CliRunner().invoke(main_group, ["drive", "train", "--help"]).output.split())
+    assert "runs/drive/l2fbskip-gt" in text
+    monkeypatch.chdir(tmp_path)
+    with pytest.raises(SystemExit) as stop:
+        main(["drive", "train", "--data", str(log), "--arch", "l2-fb-skip-gt", "--steps", "1",
+              "--quiet", "--set", "sequences.frames=4", "--set", "model.hidden=4"])
+    assert stop.value.code == 0
+    assert (tmp_path / "runs" / "drive" / "l2fbskip-gt" / "checkpoints" / "last.pt").is_file()

@@ -98,7 +98,8 @@ def _common_train_options(function):
 @click.option("--feedback", type=click.Choice(["gt", "pre"]),
               help="Training feedback for l2fb / l2fbskip: ground truth or own prediction.")
 @click.option("--out", type=click.Path(file_okay=False), help="Run folder "
-              "(default runs/drive/<arch>).")
+              "(default runs/drive/ARCH, with -gt or -pre for l2fb and l2fbskip, e.g. "
+              "runs/drive/l2fbskip-gt).")
 @click.option("--resume", is_flag=True, help=RESUME_HELP)
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def train(data, config_path, backbone, weights, steps, seed, test, val, device, threads,

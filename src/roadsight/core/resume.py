@@ -46,7 +46,7 @@ def resume_base(run_dir: str | Path, cls: type[T], default: T) -> T:
     saved = saved_config(run_dir)
     if saved is None:
         return default
-    names = {f.name for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    names = {f.name for f in dataclasses.fields(cls)}
     return config_from_dict(cls, {k: v for k, v in saved.items() if k in names},
                             where=str(_last(run_dir)))
 
