@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from roadsight.cli.model_check import needs_task
+from roadsight.cli.model_check import CheckedGroup, needs_task
 from roadsight.core.errors import RoadsightError
 from roadsight.core.resume import RESUME_HELP
 
@@ -16,7 +16,7 @@ PRESET_HELP = ("Preset name from configs/detect (e.g. squeezenet-v1, vgg16-3tap)
                "path.")
 
 
-@click.group(context_settings=CONTEXT)
+@click.group(context_settings=CONTEXT, cls=CheckedGroup)
 def group() -> None:
     """Still-image detector (the document's chapter 3): backbone taps, k-means anchors, SSD-style
     head; train, evaluate with the official KITTI protocol, predict and export to ONNX."""

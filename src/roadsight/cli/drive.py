@@ -10,7 +10,7 @@ from pathlib import Path
 
 import click
 
-from roadsight.cli.model_check import needs_task
+from roadsight.cli.model_check import CheckedGroup, needs_task
 from roadsight.core.errors import ConfigError, RoadsightError
 from roadsight.core.resume import RESUME_HELP
 
@@ -21,7 +21,7 @@ SPLIT_SHARE = click.FloatRange(0, 1, max_open=True)  # a held-out block: 0 = non
 LAST_SHARE = click.FloatRange(0, 1, min_open=True)  # the evaluated block: never empty
 
 
-@click.group(name="drive", context_settings=CONTEXT,
+@click.group(name="drive", context_settings=CONTEXT, cls=CheckedGroup,
              help="End-to-end steering (chapter 5): train, evaluate, compare, drive, serve.")
 def group() -> None:
     pass

@@ -10,7 +10,7 @@ import click
 import numpy as np
 import yaml
 
-from roadsight.cli.model_check import needs_task
+from roadsight.cli.model_check import CheckedGroup, needs_task
 from roadsight.core.atomic import atomic_write_text
 from roadsight.core.errors import RoadsightError
 
@@ -27,7 +27,7 @@ def _overrides(pairs: tuple[str, ...]) -> dict:
     return values
 
 
-@click.group(name="track")
+@click.group(name="track", cls=CheckedGroup)
 def group() -> None:
     """Online multi-object tracking by detection (SORT baseline and ours, ByteTrack-style)."""
 

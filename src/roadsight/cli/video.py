@@ -7,13 +7,13 @@ from pathlib import Path
 
 import click
 
-from roadsight.cli.model_check import needs_task
+from roadsight.cli.model_check import CheckedGroup, needs_task
 from roadsight.core.resume import RESUME_HELP
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
 
 
-@click.group(context_settings=CONTEXT)
+@click.group(context_settings=CONTEXT, cls=CheckedGroup)
 def group() -> None:
     """Temporal detection on top of a frozen detector: LSTM variants D / F / FD (chapter 4)
     and an LSTM-SSD-style ConvLSTM; per-frame AP on tracking sequences."""

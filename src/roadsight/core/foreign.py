@@ -89,8 +89,8 @@ def describe_unloadable(path: Path) -> str:
     if code:
         shown = ", ".join(code[:3]) + (", ..." if len(code) > 3 else "")
         return (f"a pickled Python object that needs code to load ({shown}), e.g. a whole "
-                f"model saved with torch.save(model); loading it would run that code, so "
-                f"roadsight does not (save model.state_dict() instead)")
+                f"model saved with torch.save(model); refused, as loading it would run that "
+                f"code (save model.state_dict() instead)")
     return "a PyTorch file that is truncated or corrupt"
 
 

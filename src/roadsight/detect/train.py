@@ -10,6 +10,7 @@ in the saved config, so the checkpoint rebuilds the same model.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
@@ -45,16 +46,20 @@ def label_sizes(frames: DetectionFrames) -> np.ndarray:
     return np.concatenate(sizes) if sizes else np.empty((0, 2))
 
 
-def kmeans_anchors(frames: DetectionFrames, k: int, distance: str = "iou", seed: int = 0,
-                   k_name: str = "model.anchors_k") -> tuple[np.ndarray, np.ndarray]:
-    """(box sizes, k-means anchor shapes) of ``frames``' labels; too few boxes is a user error
-    that says how many there are, how many are needed and what to change."""
-    sizes = label_sizes(frames)
+def kmeans_anchors(frames: DetectionFrames | Sequence[DetectionFrames], k: int,
+                   distance: str = "iou", seed: int = 0, k_name: str = "model.anchors_k"
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """(box sizes, k-means anchor shapes) of the labels of ``frames`` (one set or several
+    roots'); too few boxes is a user error that says how many there are, how many are needed
+    and what to change."""
+    sets = [frames] if isinstance(frames, DetectionFrames) else list(frames)
+    sizes = np.concatenate([label_sizes(f) for f in sets])
     if len(sizes) < k:
+        roots = ", ".join(str(f.root.root) for f in sets)
         raise ConfigError(
-            f"{frames.root.root}: k-means anchors need at least {k} boxes ({k_name}={k}), but "
-            f"the {len(frames)} frames used hold {len(sizes)} boxes of "
-            f"{', '.join(frames.classes)}: label more frames, lower {k_name}, or give the "
+            f"{roots}: k-means anchors need at least {k} boxes ({k_name}={k}), but the "
+            f"{sum(len(f) for f in sets)} frames used hold {len(sizes)} boxes of "
+            f"{', '.join(sets[0].classes)}: label more frames, lower {k_name}, or give the "
             f"anchors (model.anchors, e.g. from a larger set with `roadsight detect anchors`)")
     return sizes, anchors_kmeans(sizes, k, distance, seed)
 
