@@ -66,6 +66,12 @@ def test_detect_train_override_takes_scientific_notation(captured, tmp_path: Pat
 
 def test_video_train_override_takes_scientific_notation(captured, tmp_path: Path,
                                                         cli: Cli) -> None:
+    import torch
+
+    from roadsight.core.checkpoint import save_checkpoint
+
+    # a detect checkpoint: the command checks the file's task before it reads the overrides
+    save_checkpoint(tmp_path / "d.pt", task="detect", config={}, model=torch.nn.Linear(1, 1))
     seen = captured("roadsight.video.train", "train")
     code, _, err = cli(["video", "train", "--detector", str(tmp_path / "d.pt"),
                         "--data", str(tmp_path), "--device", "cpu",

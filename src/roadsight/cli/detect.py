@@ -7,15 +7,17 @@ from pathlib import Path
 
 import click
 
+from roadsight.cli.model_check import CheckedGroup, needs_task
 from roadsight.cli.paths import OutputPath
 from roadsight.core.errors import RoadsightError
+from roadsight.core.resume import RESUME_HELP
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
 PRESET_HELP = ("Preset name from configs/detect (e.g. squeezenet-v1, vgg16-3tap) or a YAML "
                "path.")
 
 
-@click.group(context_settings=CONTEXT)
+@click.group(context_settings=CONTEXT, cls=CheckedGroup)
 def group() -> None:
     """Still-image detector (the document's chapter 3): backbone taps, k-means anchors, SSD-style
     head; train, evaluate with the official KITTI protocol, predict and export to ONNX."""
@@ -49,19 +51,15 @@ def anchors(data: str, k: int, distance: str, preset: str, split: str, save: str
     """k-means anchor shapes (w, h in network-input pixels) from the ground-truth boxes."""
     from roadsight.core.config import save_config
     from roadsight.datasets.detection import DetectionFrames
-    from roadsight.detect.anchors import anchors_kmeans, mean_best_iou
+    from roadsight.detect.anchors import mean_best_iou
     from roadsight.detect.config import load_detect_config
-    from roadsight.detect.train import label_sizes
+    from roadsight.detect.train import kmeans_anchors
     from roadsight.formats.kitti_object import KittiObjectRoot
 
     config = load_detect_config(preset)
     chosen = split if KittiObjectRoot(data).split_path(split).exists() else "all"
     frames = DetectionFrames(data, config.model.classes, config.model.input_size, split=chosen)
-    sizes = label_sizes(frames)
-    if len(sizes) < k:
-        raise RoadsightError(f"{data}: {len(sizes)} boxes of {config.model.classes}; "
-                             f"k-means needs at least {k}")
-    shapes = anchors_kmeans(sizes, k, distance, seed)
+    sizes, shapes = kmeans_anchors(frames, k, distance, seed, k_name="--k")
     w, h = config.model.input_size
     click.echo(f"# {k} anchors from {len(sizes)} boxes in {len(frames)} frames ({chosen}), "
                f"input {w}x{h}, distance {distance}; mean best IoU "
@@ -81,20 +79,24 @@ def anchors(data: str, k: int, distance: str, preset: str, split: str, save: str
               help="KITTI object root; trains on ImageSets/train.txt, validates on val.txt "
                    "(every frame for a missing split).")
 @click.option("--steps", type=click.IntRange(min=1), default=None,
-              help="Optimizer steps (preset: 50000).")
+              help="Optimizer steps (default: the preset's loop.steps; the document's "
+                   "presets 50000, synth-cpu-10m 600).")
 @click.option("--batch-size", type=click.IntRange(min=1), default=None,
-              help="Images per step (preset: 20).")
+              help="Images per step (default: the preset's optim.batch_size; the "
+                   "document's 20).")
 @click.option("--lr", type=click.FloatRange(min=0, min_open=True), default=None,
-              help="Base learning rate (preset: 0.01).")
+              help="Base learning rate (default: the preset's optim.lr; the document's "
+                   "0.01).")
 @click.option("--weights", default=None,
               help="Backbone start: imagenet (torchvision weights API), none, or a state-dict "
-                   "PATH. Default: the preset's (imagenet).")
+                   "PATH. Default: the preset's (imagenet in the document's presets, none in "
+                   "synth-cpu-*).")
 @click.option("--device", default="auto", show_default=True, help="cpu, cuda, cuda:1 or auto.")
 @click.option("--name", default=None, help="Run name: the run goes to runs/detect/NAME "
                                            "(default: the preset's name).")
 @click.option("--out", "run_dir", default=None, type=OutputPath(file_okay=False),
               help="Run folder (overrides --name).")
-@click.option("--resume", is_flag=True, help="Continue the run in the run folder exactly.")
+@click.option("--resume", is_flag=True, help=RESUME_HELP)
 @click.option("--seed", type=int, default=None, help="Seed of data order, augmentation, init.")
 @click.argument("overrides", nargs=-1)
 def train(preset: str, data: str, steps: int | None, batch_size: int | None, lr: float | None,
@@ -142,7 +144,8 @@ def train(preset: str, data: str, steps: int | None, batch_size: int | None, lr:
 
 @group.command(context_settings=CONTEXT)
 @click.option("--model", "model_path", required=True, type=click.Path(dir_okay=False),
-              help="Checkpoint (.pt) or ONNX export (.onnx).")
+              callback=needs_task("detect", onnx=True),
+              help="Detector checkpoint (.pt) or ONNX export (.onnx).")
 @click.option("--data", required=True, type=click.Path(file_okay=False),
               help="KITTI object root with labels.")
 @click.option("--split", default="val", show_default=True,
@@ -204,7 +207,8 @@ def val(model_path: str, data: str, split: str, limit: int, out: str | None,
 
 @group.command(context_settings=CONTEXT)
 @click.option("--model", "model_path", required=True, type=click.Path(dir_okay=False),
-              help="Checkpoint (.pt) or ONNX export (.onnx).")
+              callback=needs_task("detect", onnx=True),
+              help="Detector checkpoint (.pt) or ONNX export (.onnx).")
 @click.argument("source", type=click.Path())
 @click.option("--out", default="runs/detect/predict", show_default=True,
               type=OutputPath(file_okay=False),
@@ -236,14 +240,17 @@ def predict(model_path: str, source: str, out: str, video: str | None, fps: floa
 
 @group.command(context_settings=CONTEXT)
 @click.option("--model", "model_path", required=True, type=click.Path(dir_okay=False),
-              help="Checkpoint (.pt) to export.")
+              callback=needs_task("detect"), help="Detector checkpoint (.pt) to export.")
 @click.option("--format", "fmt", type=click.Choice(["onnx"]), default="onnx", show_default=True,
               help="Export format.")
-@click.option("--out", required=True, type=OutputPath(dir_okay=False), help="Output file.")
-@click.option("--opset", type=click.IntRange(min=1), default=17, show_default=True,
-              help="ONNX opset version.")
-@click.option("--int8", is_flag=True, help="Also quantize to static INT8 (needs --calib); "
-                                          "writes OUT with .int8.onnx.")
+@click.option("--out", required=True, type=OutputPath(dir_okay=False),
+              help="The .onnx file to write: the INT8 model with --int8, else the fp32 one.")
+@click.option("--opset", type=click.IntRange(10, 23), default=17, show_default=True,
+              help="ONNX opset version: 10 (the anchor grid's Range) to 23 (torch's newest); "
+                   "13 or more with --int8 (per-channel weights).")
+@click.option("--int8", is_flag=True, help="Write a static INT8 model (needs --calib) to OUT "
+                                          "instead of the fp32 one (its intermediate stays in "
+                                          "a temporary folder).")
 @click.option("--calib", type=click.Path(file_okay=False), default=None,
               help="KITTI root or image folder whose frames calibrate the INT8 ranges.")
 @click.option("--calib-frames", type=click.IntRange(min=1), default=64, show_default=True,
@@ -252,25 +259,41 @@ def predict(model_path: str, source: str, out: str, video: str | None, fps: floa
 def export(model_path: str, fmt: str, out: str, opset: int, int8: bool, calib: str | None,
            calib_frames: int) -> None:
     """Export to ONNX: input B×3×H×W float in [0, 1] at the trained size (dynamic batch);
-    decoding in the graph, NMS outside (roadsight runs it; see detect/export.py)."""
+    decoding in the graph, NMS outside (roadsight runs it; see detect/export.py). Every input
+    is checked before anything is written; on failure OUT is not created."""
+    import tempfile
+
     from roadsight.core.checkpoint import load_checkpoint, load_model
     from roadsight.core.config import config_to_dict
     from roadsight.detect.export import export_onnx, quantize_int8
     from roadsight.detect.model import model_config_of
     from roadsight.detect.predict import image_sources, read_any_image
 
+    if Path(out).suffix.lower() != ".onnx":
+        raise RoadsightError(f"--out {out}: name an .onnx file (detect val and predict tell "
+                             "an ONNX model by its suffix)")
     if int8 and not calib:
         raise RoadsightError("--int8 needs --calib DATA_DIR (frames to calibrate on)")
-    model = load_model(model_path, task="detect")
-    config = config_to_dict(model_config_of(load_checkpoint(model_path, "detect")["config"]))
-    path = export_onnx(model, config, out, opset)
-    click.echo(f"wrote {path} ({fmt}, opset {opset})")
+    if int8 and opset < 13:
+        raise RoadsightError(f"--int8 needs --opset 13 or more (per-channel INT8 weights), "
+                             f"not {opset}")
+    if calib and not int8:
+        raise RoadsightError("--calib is only used with --int8")
+    frames = []
     if int8:
         # Spread over the folder, not its first frames: one drive's first seconds are not
         # representative of the ranges the rest needs.
         sources = image_sources(calib)
         frames = [read_any_image(p)
                   for p in sources[::max(1, len(sources) // calib_frames)][:calib_frames]]
-        target = Path(out).with_suffix(".int8.onnx")
-        quantize_int8(path, target, frames, model.input_size)
-        click.echo(f"wrote {target} (static INT8, {len(frames)} calibration frames)")
+    model = load_model(model_path, task="detect")
+    config = config_to_dict(model_config_of(load_checkpoint(model_path, "detect")["config"]))
+    if not int8:
+        export_onnx(model, config, out, opset)
+        click.echo(f"wrote {out} ({fmt} fp32, opset {opset})")
+        return
+    with tempfile.TemporaryDirectory(prefix="roadsight-export-") as tmp:
+        fp32 = export_onnx(model, config, Path(tmp) / "fp32.onnx", opset)
+        quantize_int8(fp32, out, frames, model.input_size)
+    click.echo(f"wrote {out} ({fmt} static INT8, opset {opset}, {len(frames)} calibration "
+               f"frames)")

@@ -10,8 +10,10 @@ from pathlib import Path
 
 import click
 
+from roadsight.cli.model_check import CheckedGroup, needs_task
 from roadsight.cli.paths import OutputPath
 from roadsight.core.errors import ConfigError, RoadsightError
+from roadsight.core.resume import RESUME_HELP
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
 # Counts and shares are checked by click, before anything is loaded or created.
@@ -20,7 +22,7 @@ SPLIT_SHARE = click.FloatRange(0, 1, max_open=True)  # a held-out block: 0 = non
 LAST_SHARE = click.FloatRange(0, 1, min_open=True)  # the evaluated block: never empty
 
 
-@click.group(name="drive", context_settings=CONTEXT,
+@click.group(name="drive", context_settings=CONTEXT, cls=CheckedGroup,
              help="End-to-end steering (chapter 5): train, evaluate, compare, drive, serve.")
 def group() -> None:
     pass
@@ -97,8 +99,9 @@ def _common_train_options(function):
 @click.option("--feedback", type=click.Choice(["gt", "pre"]),
               help="Training feedback for l2fb / l2fbskip: ground truth or own prediction.")
 @click.option("--out", type=OutputPath(file_okay=False), help="Run folder "
-              "(default runs/drive/<arch>).")
-@click.option("--resume", is_flag=True, help="Continue the run in --out bit for bit.")
+              "(default runs/drive/ARCH, with -gt or -pre for l2fb and l2fbskip, e.g. "
+              "runs/drive/l2fbskip-gt).")
+@click.option("--resume", is_flag=True, help=RESUME_HELP)
 @click.option("--quiet", is_flag=True, help="No progress bar.")
 def train(data, config_path, backbone, weights, steps, seed, test, val, device, threads,
           skip_missing, overrides, arch, feedback, out, resume, quiet) -> None:
@@ -123,6 +126,7 @@ def train(data, config_path, backbone, weights, steps, seed, test, val, device, 
 
 @group.command(context_settings=CONTEXT)
 @click.option("--model", "models", multiple=True, required=True,
+              callback=needs_task("drive"),
               type=click.Path(exists=True, dir_okay=False),
               help="Checkpoint(s) (.pt); repeat for one table row per model.")
 @click.option("--data", required=True, type=click.Path(exists=True),
@@ -184,6 +188,7 @@ def compare(data, config_path, backbone, weights, steps, seed, test, val, device
     """Train and score all seven rows of Table 5.1 with the same budget, seed and test block."""
     from roadsight.drive.compare import compare as run_compare
     from roadsight.drive.compare import format_table
+    from roadsight.drive.models import TABLE_ROWS
 
     config = _config(config_path, overrides, data=data, backbone=backbone, weights=weights,
                      steps=steps, seed=seed, test=test, val=val, device=device,
@@ -191,6 +196,10 @@ def compare(data, config_path, backbone, weights, steps, seed, test, val, device
     if not config.test:
         raise RoadsightError("compare needs a held-out block: --test must be > 0")
     chosen = [r.strip() for r in rows.split(",")] if rows else None
+    unknown = [r for r in chosen or [] if r not in [row[0] for row in TABLE_ROWS]]
+    if unknown:
+        raise RoadsightError(f"--rows: unknown row(s) {', '.join(map(repr, unknown))}; the rows "
+                             f"are {', '.join(row[0] for row in TABLE_ROWS)}")
     table = run_compare(config, out, chosen, progress=not quiet)
     click.echo(format_table(table))
     click.echo(f"written: {Path(out) / 'table.txt'}")
@@ -198,6 +207,7 @@ def compare(data, config_path, backbone, weights, steps, seed, test, val, device
 
 @group.command(context_settings=CONTEXT)
 @click.option("--model", "model_path", required=True, type=click.Path(exists=True, dir_okay=False),
+              callback=needs_task("drive"),
               help="Trained checkpoint (.pt) that steers the car.")
 @click.option("--host", default="127.0.0.1", show_default=True,
               help="Address to bind; loopback unless you mean to expose it.")
@@ -267,19 +277,24 @@ def collect(out, seeds, steps, recovery, seed) -> None:
 @click.option("--threads", type=COUNT, help="torch CPU threads.")
 @click.option("--set", "overrides", multiple=True, metavar="KEY=VALUE",
               help="Override any config field.")
-@click.option("--out", type=OutputPath(file_okay=False), help="Run folder.")
+@click.option("--out", type=OutputPath(file_okay=False), help="Run folder "
+              "(default runs/drive/carracing/ARCH).")
+@click.option("--resume", is_flag=True, help=RESUME_HELP)
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-def carracing_train(data, arch, steps, seed, threads, overrides, out, quiet) -> None:
+def carracing_train(data, arch, steps, seed, threads, overrides, out, resume, quiet) -> None:
     """Train on CarRacing frames (96x96, the status bar blanked but for the speedometer;
     configs/drive/carracing.yaml)."""
     import dataclasses
 
     from roadsight.core.config import apply_overrides
+    from roadsight.core.resume import resume_base
     from roadsight.drive.carracing import default_config
+    from roadsight.drive.config import DriveConfig
     from roadsight.drive.models import parse_arch
     from roadsight.drive.train import train as run_train
 
-    config = default_config()
+    run_dir = Path(out) if out else Path("runs/drive/carracing") / arch
+    config = resume_base(run_dir, DriveConfig, default_config()) if resume else default_config()
     arch_name, feedback = parse_arch(arch)
     config = dataclasses.replace(
         config, data=data, model=dataclasses.replace(config.model, arch=arch_name,
@@ -287,8 +302,7 @@ def carracing_train(data, arch, steps, seed, threads, overrides, out, quiet) -> 
         seed=config.seed if seed is None else seed, threads=threads,
         loop=config.loop if steps is None else dataclasses.replace(config.loop, steps=steps))
     config = apply_overrides(config, list(overrides))
-    run_dir = Path(out) if out else Path("runs/drive/carracing") / arch
-    result = run_train(config, run_dir, progress=not quiet)
+    result = run_train(config, run_dir, resume=resume, progress=not quiet)
     click.echo(f"run: {run_dir}")
     if result.test is not None:
         s = result.test.steering
@@ -299,6 +313,7 @@ def carracing_train(data, arch, steps, seed, threads, overrides, out, quiet) -> 
 @click.option("--data", required=True, type=click.Path(exists=True),
               help="Demonstrations the model was trained on (folder written by 'collect').")
 @click.option("--model", "model_path", required=True,
+              callback=needs_task("drive"),
               type=click.Path(exists=True, dir_okay=False),
               help="Checkpoint that drives the first iteration (trained on --data).")
 @click.option("--seeds", default="10-39", show_default=True,
@@ -336,6 +351,7 @@ def dagger(data, model_path, seeds, iterations, steps, collect_steps, beta, seed
 
 @carracing.command(name="eval", context_settings=CONTEXT)
 @click.option("--model", "model_path", type=click.Path(exists=True, dir_okay=False),
+              callback=needs_task("drive"),
               help="Checkpoint to drive with (pixels only).")
 @click.option("--expert", is_flag=True, help="Drive the privileged expert instead.")
 @click.option("--seeds", default="1000-1019", show_default=True, help="Held-out tracks.")
@@ -343,7 +359,8 @@ def dagger(data, model_path, seeds, iterations, steps, collect_steps, beta, seed
               help="The registered time limit at which return and completion are reported.")
 @click.option("--max-steps", type=COUNT, default=2000, show_default=True,
               help="Drive on to this many steps for the second completion figure.")
-@click.option("--video", type=OutputPath(dir_okay=False), help="GIF of the first episode.")
+@click.option("--video", type=OutputPath(dir_okay=False),
+              help="Animated GIF (NAME.gif) of the first episode.")
 @click.option("--json", "json_out", type=OutputPath(dir_okay=False), help="Write scores.")
 def carracing_eval(model_path, expert, seeds, limit, max_steps, video, json_out) -> None:
     """Closed-loop scores on held-out tracks: return, completion, laps, autonomy, smoothness."""
@@ -362,6 +379,12 @@ def carracing_eval(model_path, expert, seeds, limit, max_steps, video, json_out)
 
     if expert == bool(model_path):
         raise RoadsightError("give exactly one of --model PATH or --expert")
+    if max_steps < limit:
+        raise RoadsightError(f"--max-steps {max_steps} is below --limit {limit}: the episode "
+                             "must reach the time limit to be scored at it")
+    if video and Path(video).suffix.lower() != ".gif":
+        raise RoadsightError(f"--video {video}: name a .gif file (the episode is written as an "
+                             "animated GIF)")
     if expert:
         teacher = PurePursuitExpert()
         policy, reset = (lambda obs, env: teacher.action(env)), (lambda: None)
@@ -390,6 +413,7 @@ def carracing_eval(model_path, expert, seeds, limit, max_steps, video, json_out)
 
 @group.command(name="closed-loop", context_settings=CONTEXT)
 @click.option("--model", "model_path", type=click.Path(exists=True, dir_okay=False),
+              callback=needs_task("drive"),
               help="Checkpoint trained on synthetic-world recordings.")
 @click.option("--expert", is_flag=True, help="Drive the world's pure-pursuit teacher instead.")
 @click.option("--seeds", default="900-901", show_default=True,
@@ -440,11 +464,12 @@ def bench(backbones, repeats, threads) -> None:
 
 @group.command(context_settings=CONTEXT)
 @click.option("--model", "model_path", required=True,
+              callback=needs_task("drive"),
               type=click.Path(exists=True, dir_okay=False), help="Checkpoint (.pt).")
 @click.option("--data", required=True, type=click.Path(exists=True),
               help="Log whose centre frames to drive through.")
 @click.option("--out", required=True, type=OutputPath(dir_okay=False),
-              help="Video to write: NAME.mp4 (mp4v) or, for any other name, an animated GIF.")
+              help="Video to write: NAME.mp4 (mp4v) or NAME.gif (animated GIF).")
 @click.option("--last", type=LAST_SHARE, default=0.2, show_default=True,
               help="Use the last fraction of rows (the default test block).")
 @click.option("--max-frames", type=COUNT, default=300, show_default=True,
@@ -458,6 +483,8 @@ def predict(model_path, data, out, last, max_frames) -> None:
     from roadsight.drive.overlay import write_comparison
     from roadsight.formats.udacity import read_camera_image, read_steering_log
 
+    if Path(out).suffix.lower() not in (".mp4", ".gif"):
+        raise RoadsightError(f"--out {out}: name a .mp4 or .gif file")
     log = read_steering_log(data)
     log = log[round(len(log) * (1 - last)):][:max_frames]
     model = load(model_path)

@@ -9,6 +9,7 @@ from pathlib import Path
 import click
 import numpy as np
 
+from roadsight.cli.model_check import CheckedGroup, needs_task
 from roadsight.cli.paths import OutputPath
 from roadsight.core.atomic import atomic_write_text
 from roadsight.core.errors import RoadsightError
@@ -22,7 +23,7 @@ def _overrides(pairs: tuple[str, ...]) -> dict:
     return dict(parse_override(pair) for pair in pairs)
 
 
-@click.group(name="track")
+@click.group(name="track", cls=CheckedGroup)
 def group() -> None:
     """Online multi-object tracking by detection (SORT baseline and ours, ByteTrack-style)."""
 
@@ -161,6 +162,7 @@ def perturb(gt_dir: Path, out_dir: Path, seqmap: Path | None, drop: float, jitte
 
 @group.command(name="predict")
 @click.option("--model", "model_path", required=True, type=click.Path(dir_okay=False),
+              callback=needs_task("detect", "video"),
               help="Detector (detect) or temporal detector (video) checkpoint.")
 @click.argument("source", type=click.Path(exists=True))
 @click.option("--out", required=True, type=OutputPath(),

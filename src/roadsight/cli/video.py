@@ -7,12 +7,14 @@ from pathlib import Path
 
 import click
 
+from roadsight.cli.model_check import CheckedGroup, needs_task
 from roadsight.cli.paths import OutputPath
+from roadsight.core.resume import RESUME_HELP
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
 
 
-@click.group(context_settings=CONTEXT)
+@click.group(context_settings=CONTEXT, cls=CheckedGroup)
 def group() -> None:
     """Temporal detection on top of a frozen detector: LSTM variants D / F / FD (chapter 4)
     and an LSTM-SSD-style ConvLSTM; per-frame AP on tracking sequences."""
@@ -20,6 +22,7 @@ def group() -> None:
 
 @group.command(context_settings=CONTEXT)
 @click.option("--detector", "detector_path", required=True, type=click.Path(dir_okay=False),
+              callback=needs_task("detect"),
               help="Trained detector checkpoint (roadsight detect train); it stays frozen.")
 @click.option("--data", required=True, type=click.Path(file_okay=False),
               help="KITTI tracking root with image_02/, label_02/ and the split seqmaps "
@@ -32,7 +35,7 @@ def group() -> None:
 @click.option("--name", default=None, help="Run goes to runs/video/NAME (default: preset).")
 @click.option("--out", "run_dir", default=None, type=OutputPath(file_okay=False),
               help="Run folder (overrides --name).")
-@click.option("--resume", is_flag=True, help="Continue the run in the run folder exactly.")
+@click.option("--resume", is_flag=True, help=RESUME_HELP)
 @click.argument("overrides", nargs=-1)
 def train(detector_path: str, data: str, preset: str, steps: int | None, device: str,
           name: str | None, run_dir: str | None, resume: bool,
@@ -40,13 +43,17 @@ def train(detector_path: str, data: str, preset: str, steps: int | None, device:
     """Train the temporal part on clips; OVERRIDES are key=value edits (data.clip_length=4)."""
     from roadsight.core.config import apply_overrides
     from roadsight.core.device import resolve_device
-    from roadsight.video.config import load_video_config
+    from roadsight.core.resume import resume_base
+    from roadsight.video.config import VideoConfig, load_video_config
     from roadsight.video.train import train as run_training
 
-    config = apply_overrides(load_video_config(preset), list(overrides))
+    folder = Path(run_dir) if run_dir else Path("runs/video") / (name or Path(preset).stem)
+    config = load_video_config(preset)
+    if resume:
+        config = resume_base(folder, VideoConfig, config)
+    config = apply_overrides(config, list(overrides))
     if steps is not None:
         config = dataclasses.replace(config, loop=dataclasses.replace(config.loop, steps=steps))
-    folder = Path(run_dir) if run_dir else Path("runs/video") / (name or Path(preset).stem)
     result, _ = run_training(config, detector_path, data, folder, resume=resume,
                              device=str(resolve_device(device)))
     click.echo(f"run: {folder}  step {result.step}  last: {result.last_path}")
@@ -56,8 +63,10 @@ def train(detector_path: str, data: str, preset: str, steps: int | None, device:
 
 @group.command(context_settings=CONTEXT)
 @click.option("--detector", "detector_path", required=True, type=click.Path(dir_okay=False),
+              callback=needs_task("detect"),
               help="The frozen detector: scored alone as the Base row.")
 @click.option("--model", "models", multiple=True, type=click.Path(dir_okay=False),
+              callback=needs_task("video"),
               help="Video checkpoint(s) to score beside Base (repeatable), named by variant.")
 @click.option("--data", required=True, type=click.Path(file_okay=False),
               help="KITTI tracking root with images and labels.")
@@ -93,6 +102,7 @@ def val(detector_path: str, models: tuple[str, ...], data: str, split: str,
 
 @group.command(context_settings=CONTEXT)
 @click.option("--detector", "detector_path", required=True, type=click.Path(dir_okay=False),
+              callback=needs_task("detect"),
               help="The frozen detector every variant is built on (and the Base row).")
 @click.option("--data", required=True, type=click.Path(file_okay=False),
               help="KITTI tracking root with images, labels and the split seqmaps.")
@@ -140,6 +150,7 @@ def compare(detector_path: str, data: str, variants: str, seeds: str, steps: int
 
 @group.command(context_settings=CONTEXT)
 @click.option("--model", "model_path", required=True, type=click.Path(dir_okay=False),
+              callback=needs_task("video", "detect"),
               help="Video checkpoint, or a detector checkpoint (then: Base).")
 @click.option("--data", required=True, type=click.Path(file_okay=False),
               help="KITTI tracking root with image_02/.")

@@ -10,6 +10,7 @@ in the saved config, so the checkpoint rebuilds the same model.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
@@ -17,11 +18,13 @@ import numpy as np
 import torch
 
 from roadsight.core.config import config_to_dict
+from roadsight.core.errors import ConfigError
+from roadsight.core.resume import check_resume
 from roadsight.core.seeding import seed_everything
 from roadsight.core.trainer import FitResult, fit
 from roadsight.datasets.detection import DetectionBatches, DetectionFrames
 from roadsight.detect.anchors import anchors_kmeans
-from roadsight.detect.config import DetectConfig
+from roadsight.detect.config import DetectConfig, check_detect_config
 from roadsight.detect.evaluate import evaluate_predictor, metrics_of
 from roadsight.detect.model import build_detector
 from roadsight.detect.predictor import TorchPredictor
@@ -41,6 +44,24 @@ def label_sizes(frames: DetectionFrames) -> np.ndarray:
         sizes.append(np.stack([(box[:, 2] - box[:, 0]) * frames.width / w,
                                (box[:, 3] - box[:, 1]) * frames.height / h], axis=1))
     return np.concatenate(sizes) if sizes else np.empty((0, 2))
+
+
+def kmeans_anchors(frames: DetectionFrames | Sequence[DetectionFrames], k: int,
+                   distance: str = "iou", seed: int = 0, k_name: str = "model.anchors_k"
+                   ) -> tuple[np.ndarray, np.ndarray]:
+    """(box sizes, k-means anchor shapes) of the labels of ``frames`` (one set or several
+    roots'); too few boxes is a user error that says how many there are, how many are needed
+    and what to change."""
+    sets = [frames] if isinstance(frames, DetectionFrames) else list(frames)
+    sizes = np.concatenate([label_sizes(f) for f in sets])
+    if len(sizes) < k:
+        roots = ", ".join(str(f.root.root) for f in sets)
+        raise ConfigError(
+            f"{roots}: k-means anchors need at least {k} boxes ({k_name}={k}), but the "
+            f"{sum(len(f) for f in sets)} frames used hold {len(sizes)} boxes of "
+            f"{', '.join(sets[0].classes)}: label more frames, lower {k_name}, or give the "
+            f"anchors (model.anchors, e.g. from a larger set with `roadsight detect anchors`)")
+    return sizes, anchors_kmeans(sizes, k, distance, seed)
 
 
 def lr_lambda(config: DetectConfig):
@@ -85,12 +106,14 @@ def _frames(config: DetectConfig, data: Path, split: str) -> DetectionFrames:
 def train(config: DetectConfig, data: str | Path, run_dir: str | Path, *, resume: bool = False,
           device: str = "cpu", progress: bool = True) -> tuple[FitResult, DetectConfig]:
     """Train on ``data``'s train split (all frames without one); evaluate on its val split."""
+    check_detect_config(config)
+    if resume:
+        check_resume(run_dir, config_to_dict(config))
     seed_everything(config.seed)
     train_frames = _frames(config, Path(data), config.data.train_split)
     val_frames = _frames(config, Path(data), config.data.val_split)
     if config.model.anchors is None:
-        shapes = anchors_kmeans(label_sizes(train_frames), config.model.anchors_k,
-                                seed=config.seed)
+        _, shapes = kmeans_anchors(train_frames, config.model.anchors_k, seed=config.seed)
         config = replace(config, model=replace(config.model, anchors=np.round(shapes, 2)
                                                .tolist()))
     model = build_detector(config.model)
