@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 
 import click
@@ -52,6 +53,10 @@ for sub in (data, evaluate, bench):
 
 def main(argv: list[str] | None = None) -> None:
     """Run the CLI; a ``RoadsightError`` becomes one line on stderr and exit code 2."""
+    from roadsight.core.distributed import is_main_process
+
+    if not is_main_process():  # under torchrun rank 0 reports; the others' errors still show
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115 (for the life of the process)
     try:
         # With standalone_mode=False click returns the code of ``ctx.exit(code)``.
         code = main_group.main(args=argv, prog_name="roadsight", standalone_mode=False)

@@ -17,6 +17,8 @@ from roadsight.core.atomic import atomic_write_text
 from roadsight.core.errors import ConfigError
 
 T = TypeVar("T")
+# Top-level keys of a run's config.yaml that record how it ran (core.trainer), not what.
+RUN_FACTS = ("world_size",)
 
 
 def _type_name(tp: Any) -> str:
@@ -138,6 +140,9 @@ def load_config(cls: type[T], path: str | Path) -> T:
         line = f":{mark.line + 1}" if mark is not None else ""
         why = getattr(problem, "problem", None) or type(problem).__name__
         raise ConfigError(f"{path}{line}: not valid YAML ({why})") from None
+    if isinstance(data, dict):
+        # How a run was launched, written into its config.yaml by core.trainer; not a setting.
+        data = {k: v for k, v in data.items() if k not in RUN_FACTS}
     return config_from_dict(cls, data or {}, where=str(path))
 
 

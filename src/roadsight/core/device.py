@@ -6,12 +6,15 @@ from roadsight.core.errors import RoadsightError
 
 
 def resolve_device(name: str = "auto"):
-    """``auto`` -> cuda when available, else cpu; an unavailable device is a RoadsightError."""
+    """``auto`` -> cuda when available, else cpu; an unavailable device is a RoadsightError.
+    Under torchrun, CUDA means this process's GPU, ``cuda:LOCAL_RANK``."""
     import torch
 
+    from roadsight.core.distributed import local_device
+
     if name == "auto":
-        return torch.device("cuda" if torch.cuda.is_available() else "cpu")
+        name = "cuda" if torch.cuda.is_available() else "cpu"
     device = torch.device(name)
     if device.type == "cuda" and not torch.cuda.is_available():
         raise RoadsightError(f"device {name!r} requested but CUDA is not available here")
-    return device
+    return local_device(device)

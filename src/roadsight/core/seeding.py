@@ -21,6 +21,12 @@ def step_rng(seed: int, step: int, stream: int = 0) -> np.random.Generator:
     return np.random.default_rng([int(seed), int(step), int(stream)])
 
 
+def sample_rng(seed: int, step: int, position: int) -> np.random.Generator:
+    """The generator of sample ``position`` of step ``step``'s global batch: the same whichever
+    process builds that sample (so a step's batch does not depend on how many share it)."""
+    return np.random.default_rng([int(seed), int(step), 0, int(position)])
+
+
 def seed_everything(seed: int) -> None:
     """Seed Python, numpy's legacy global generator and torch (CPU and CUDA)."""
     import torch

@@ -23,6 +23,7 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from roadsight.core.distributed import WHOLE, Shard
 from roadsight.core.errors import RoadsightError
 from roadsight.core.seeding import step_rng
 from roadsight.datasets.detection import targets_from_labels
@@ -109,12 +110,19 @@ class ClipBatches:
     def indices(self, step: int) -> list[int]:
         return epoch_indices(len(self.clips), self.batch_size, self.seed, step, stream=2)
 
-    def __call__(self, step: int) -> tuple[Tensor, list[list[dict[str, Tensor]]]]:
+    def __call__(self, step: int, shard: Shard = WHOLE
+                 ) -> tuple[Tensor, list[list[dict[str, Tensor]]]]:
+        """The batch of ``step``, or the ``shard`` of it one process of several computes."""
         rng = step_rng(self.seed, step)
+        indices = self.indices(step)
+        # Every clip's seed is drawn, whichever clips this process builds: cheap, and the
+        # clip at a position is the same for any number of processes.
+        seeds = [int(rng.integers(2**62)) for _ in indices]
         images, targets = [], []
-        for index in self.indices(step):
-            clip_seed = int(rng.integers(2**62)) if self.augment_config is not None else None
-            clip_images, clip_targets = self.clips.clip(index, clip_seed, self.augment_config)
+        for position in shard.positions(self.batch_size):
+            clip_seed = seeds[position] if self.augment_config is not None else None
+            clip_images, clip_targets = self.clips.clip(indices[position], clip_seed,
+                                                        self.augment_config)
             images.append(clip_images)
             targets.append(clip_targets)
         return torch.stack(images), targets

@@ -5,8 +5,9 @@ boxes of other classes (Van for a Car model: KITTI's evaluator ignores those too
 below ``min_height`` are *ignore regions*, which give the matcher no negatives.
 
 ``batch_at(step)`` (via :class:`DetectionBatches`) is a pure function of ``(seed, step)``:
-frames come from a per-epoch permutation of the seed and augmentation from
-``core.seeding.step_rng(seed, step)``, which core.trainer's exact resume relies on.
+frames come from a per-epoch permutation of the seed and each sample's augmentation from
+``core.seeding.sample_rng(seed, step, position)``, which core.trainer's exact resume relies on
+(and, position by position, its data-parallel runs).
 """
 
 from __future__ import annotations
@@ -18,8 +19,9 @@ import numpy as np
 import torch
 from torch import Tensor
 
+from roadsight.core.distributed import WHOLE, Shard
 from roadsight.core.errors import RoadsightError
-from roadsight.core.seeding import step_rng
+from roadsight.core.seeding import sample_rng
 from roadsight.datasets.epochs import epoch_indices
 from roadsight.datasets.transforms import AugmentConfig, DetectionSample, augment
 from roadsight.formats.kitti_object import KittiObjectRoot, ObjectLabels, read_image, read_labels
@@ -138,7 +140,10 @@ class DetectionBatches:
     def indices(self, step: int) -> list[int]:
         return epoch_indices(len(self.frames), self.batch_size, self.seed, step, stream=1)
 
-    def __call__(self, step: int) -> tuple[Tensor, list[dict[str, Tensor]]]:
-        rng = step_rng(self.seed, step)
-        return collate([self.frames.sample(i, rng, self.augment_config)
-                        for i in self.indices(step)])
+    def __call__(self, step: int, shard: Shard = WHOLE
+                 ) -> tuple[Tensor, list[dict[str, Tensor]]]:
+        """The batch of ``step``, or the ``shard`` of it one process of several computes."""
+        indices = self.indices(step)
+        return collate([self.frames.sample(indices[p], sample_rng(self.seed, step, p),
+                                           self.augment_config)
+                        for p in shard.positions(self.batch_size)])

@@ -20,6 +20,7 @@ from pathlib import Path
 
 import numpy as np
 
+from roadsight.core.distributed import WHOLE, Shard
 from roadsight.core.errors import RoadsightError
 from roadsight.core.seeding import step_rng
 from roadsight.formats.udacity import DrivingLog, read_camera_image
@@ -209,8 +210,12 @@ class SteeringSequences:
         return np.stack([aug.steering(self.log.steering[s:s + m], self.config.augment)
                          for s, aug in zip(starts, augs, strict=True)])
 
-    def batch_at(self, step: int) -> dict[str, np.ndarray]:
+    def batch_at(self, step: int, shard: Shard = WHOLE) -> dict[str, np.ndarray]:
+        """The batch of ``step``, or the ``shard`` of it one process of several computes (the
+        whole step's draw is cheap, so every process draws it and keeps its part)."""
         starts, augs = self.draw(step)
+        part = shard.positions(len(starts))
+        starts, augs = starts[part.start:part.stop], augs[part.start:part.stop]
         m, cfg = self.config.frames, self.config.augment
         frames, steering, throttle = [], [], []
         for start, aug in zip(starts, augs, strict=True):

@@ -23,6 +23,7 @@ from torch import Tensor
 from torchvision.models.detection._utils import BoxCoder
 from torchvision.ops import box_iou
 
+from roadsight.core.distributed import global_count
 from roadsight.detect.matcher import NEGATIVE
 
 
@@ -44,7 +45,8 @@ class DetectionLoss:
         # coordinate to 4 px, which can collapse a thin box to zero width (log 0 = inf).
         deltas, logits = deltas.float(), logits.float()
         positive = matches >= 0
-        n_matched = positive.sum().clamp(min=1).to(deltas.dtype)
+        # Under torchrun: the count of the global batch, per rank (core.distributed).
+        n_matched = global_count(positive.sum()).clamp(min=1).to(deltas.dtype)
         gt_boxes = torch.zeros_like(deltas)
         labels = torch.zeros(matches.shape, dtype=torch.int64, device=deltas.device)
         for i, target in enumerate(targets):
@@ -91,6 +93,6 @@ class DetectionLoss:
                                    reduction="sum") / n_matched
         loss_obj = self.objectness_positive * ((objectness[positive] - iou) ** 2).sum() \
             / n_matched
-        n_negative = negative.sum().clamp(min=1)
+        n_negative = global_count(negative.sum()).clamp(min=1)
         loss_bg = self.objectness_negative * (objectness[negative] ** 2).sum() / n_negative
         return {"loss_cls": loss_cls, "loss_obj": loss_obj, "loss_bg": loss_bg}

@@ -13,6 +13,7 @@ import torch
 from roadsight.core.atomic import atomic_write_text
 from roadsight.core.config import config_to_dict
 from roadsight.core.device import resolve_device
+from roadsight.core.distributed import is_main_process
 from roadsight.core.errors import ConfigError, RoadsightError
 from roadsight.core.seeding import seed_everything
 from roadsight.core.trainer import FitResult, fit
@@ -117,6 +118,8 @@ def train(config: DriveConfig, run_dir: str | Path, resume: bool = False,
                  loss_at=make_loss_at(device, config.loss), evaluate=evaluate,
                  best_key="val_steering_mae" if evaluate else None, best_mode="min",
                  resume=resume, device=device, progress=progress)
+    if not is_main_process():  # under torchrun rank 0 alone writes the run's plots and tests
+        return TrainResult(run_dir=run_dir, fit=result, test=None, model=model)
     # Fig. 5.9: the labels as recorded and as the model sees them after augmentation.
     augmented = np.concatenate([data.steering_at(s).ravel() for s in range(1, 501)])
     plot_steering_histograms(run_dir / "steering_histogram.png", train_log.steering, augmented,

@@ -17,6 +17,7 @@ import torch
 from torch import Tensor
 from tqdm import tqdm
 
+from roadsight.core.distributed import WHOLE, Shard
 from roadsight.datasets.clips import TrackingClips
 from roadsight.datasets.epochs import epoch_indices
 from roadsight.video.candidates import FrameCandidates
@@ -82,5 +83,7 @@ class CachedClipBatches:
     def indices(self, step: int) -> list[int]:
         return epoch_indices(len(self.cache.clips), self.batch_size, self.seed, step, stream=2)
 
-    def __call__(self, step: int):
-        return self.cache.batch(self.indices(step))
+    def __call__(self, step: int, shard: Shard = WHOLE):
+        """The batch of ``step``, or the ``shard`` of it one process of several computes."""
+        indices = self.indices(step)
+        return self.cache.batch([indices[p] for p in shard.positions(self.batch_size)])
