@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import sys
-import time
 
 import torch
 
@@ -19,7 +18,6 @@ def batch_at(step: int):
 
 
 def loss_at(model, batch):
-    time.sleep(0.02)  # slow enough for the test to kill it mid-run
     x, y = batch
     return {"loss": torch.nn.functional.mse_loss(model(x), y)}
 

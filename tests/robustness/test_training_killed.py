@@ -18,9 +18,11 @@ from pathlib import Path
 import pytest
 
 from roadsight.core.checkpoint import load_checkpoint
+from roadsight.core.trainer import HALT_AFTER_STEP
 
-# Enough steps that the kill lands mid-run: the tiny detector takes a step in milliseconds.
-DRIVE_STEPS, DETECT_STEPS = 24, 300
+# The trainer's test hook (core.trainer.HALT_AFTER_STEP) parks the run after this step's
+# checkpoint, so the kill lands mid-run by design, however loaded the machine is.
+DRIVE_STEPS, DETECT_STEPS = 24, 12
 KILL_AFTER_STEP = 6
 # One thread per process: the machine's two cores are shared with the other runs.
 ENV = {**os.environ, "OMP_NUM_THREADS": "1", "MKL_NUM_THREADS": "1", "PYTHONWARNINGS": "ignore"}
@@ -42,20 +44,22 @@ def _assert_kill_and_resume_match(argv_for: Callable[[Path, Path], list[str]], d
     straight, killed = tmp_path / "straight", tmp_path / "killed"
     subprocess.run(_roadsight(argv_for(data, straight)), check=True, timeout=600, env=ENV,
                    capture_output=True)
-    process = subprocess.Popen(_roadsight(argv_for(data, killed)), env=ENV,
-                               stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    process = subprocess.Popen(_roadsight(argv_for(data, killed)),
+                               env={**ENV, HALT_AFTER_STEP: str(KILL_AFTER_STEP)},
+                               stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     last = killed / "checkpoints" / "last.pt"
     deadline = time.monotonic() + 300
     try:
-        while time.monotonic() < deadline and process.poll() is None:
-            if last.exists() and load_checkpoint(last)["step"] >= KILL_AFTER_STEP:
-                break
+        while not (killed / "halted").exists():
+            assert process.poll() is None, process.stderr.read().decode()[-3000:]
+            assert time.monotonic() < deadline, "the run never reached the halt step"
             time.sleep(0.05)
     finally:
         process.send_signal(signal.SIGKILL)
         process.wait()
+        process.stderr.close()
     stopped_at = load_checkpoint(last)["step"]
-    assert KILL_AFTER_STEP <= stopped_at < steps, "the run must have been killed mid-way"
+    assert stopped_at == KILL_AFTER_STEP < steps, "the run must have been killed mid-way"
     for checkpoint in last.parent.glob("*.pt"):  # never half-written: every one loads
         load_checkpoint(checkpoint)
     subprocess.run(_roadsight([*argv_for(data, killed), "--resume"]), check=True, timeout=600,
