@@ -36,6 +36,8 @@ bench = _group("bench", "Benchmarks against peers measured in the same run.", {
     "detect": ("roadsight.cli.bench_detect:command", "Detector speed vs peers (eager, ONNX)."),
     "drive": ("roadsight.cli.drive:bench", "Steering model latency and training throughput."),
     "track": ("roadsight.cli.track:bench", "Tracker speed, SORT vs ours, in the same run."),
+    "train": ("roadsight.cli.bench_train:command",
+              "Data-parallel training speed-up (torchrun, 1 vs 2 processes)."),
 })
 
 main_group = _group("roadsight", "roadsight: camera perception for autonomous driving.\n\n"
