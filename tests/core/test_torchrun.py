@@ -32,17 +32,21 @@ TINY_DETECTOR = ["--weights", "none", "--device", "cpu", "--seed", "5", "--lr", 
 
 
 def _kitti(root: Path) -> Path:
-    """Eight frames of one red box on grey, every frame in the train split."""
+    """Eight frames of one to three red boxes on grey, every frame in the train split: the
+    ranks' halves of a batch hold different numbers of positive anchors."""
     rng = np.random.default_rng(0)
     ids = [f"{i:06d}" for i in range(8)]
-    for fid in ids:
+    for i, fid in enumerate(ids):
         rgb = np.full((96, 192, 3), 110, np.uint8)
-        x, y = int(rng.integers(0, 130)), int(rng.integers(20, 50))
-        rgb[y:y + 36, x:x + 56] = (220, 30, 30)
+        rows = []
+        for k in range(1 + (i * 5) % 3):
+            x, y = int(rng.integers(0, 150)), int(rng.integers(10, 60))
+            w, h = int(rng.integers(20, 40)), int(rng.integers(16, 30))
+            rgb[y:y + h, x:x + w] = (220, 30 + 60 * k, 30)
+            rows.append(("Car", 0.0, 0, -10, x, y, x + w - 1, y + h - 1, -1, -1, -1, -1000,
+                         -1000, -1000, -10))
         write_image(root / "training" / "image_2" / f"{fid}.png", rgb)
-        write_labels(root / "training" / "label_2" / f"{fid}.txt", ObjectLabels.from_rows(
-            [("Car", 0.0, 0, -10, x, y, x + 55, y + 35, -1, -1, -1, -1000, -1000, -1000,
-              -10)]))
+        write_labels(root / "training" / "label_2" / f"{fid}.txt", ObjectLabels.from_rows(rows))
     write_split(root / "ImageSets" / "train.txt", ids)
     write_split(root / "ImageSets" / "val.txt", ids[:2])
     return root

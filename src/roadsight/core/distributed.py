@@ -135,15 +135,17 @@ def global_count(count: Any) -> Any:
     """The global batch's total of ``count`` divided by the number of ranks.
 
     A loss ``sum / global_count(n)`` on each rank, averaged by DDP, is ``sum_all / n_all``:
-    the 1-process loss. ``count`` is a tensor (no gradient flows through it).
+    the 1-process loss. ``count`` is a tensor (no gradient flows through it); the result is a
+    float32 tensor, since the per-rank share of an odd total is not a whole number.
     """
+    import torch
     import torch.distributed as dist
 
     if not _reducing or not dist.is_initialized() or dist.get_world_size() == 1:
-        return count
+        return count.float()
     total = count.detach().clone().double()
     dist.all_reduce(total)
-    return (total / dist.get_world_size()).to(count.dtype)
+    return (total / dist.get_world_size()).to(torch.float32)
 
 
 @functools.cache
