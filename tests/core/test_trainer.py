@@ -32,13 +32,13 @@ def _loss_at(model, batch):
     return {"loss": mse, "mse": mse}
 
 
-def _run(run_dir, steps, resume=False, evaluate=None, eval_every=0):
+def _run(run_dir, steps, resume=False, evaluate=None, eval_every=0, workers=None):
     model, optim, sched = _parts()
     if resume:  # a resumed process starts from different global RNG state
         torch.manual_seed(999)
     fit(task="toy", run_dir=run_dir, model=model, optimizer=optim, scheduler=sched,
         config={"seed": SEED}, loop=LoopConfig(steps=steps, log_every=2, checkpoint_every=4,
-                                               eval_every=eval_every),
+                                               eval_every=eval_every, workers=workers),
         batch_at=_batch_at, loss_at=_loss_at, evaluate=evaluate, resume=resume,
         progress=False)
     return model
@@ -52,6 +52,14 @@ def test_resume_continues_bit_for_bit(tmp_path):
         assert torch.equal(p, q)
     lines = (tmp_path / "b" / "metrics.csv").read_text().splitlines()
     assert [line.split(",")[0] for line in lines[1:]] == ["2", "4", "6", "8", "10", "12"]
+
+
+def test_loader_workers_build_the_same_batches_and_resume_exactly(tmp_path):
+    inline = _run(tmp_path / "a", steps=10)
+    _run(tmp_path / "b", steps=6, workers=2)
+    ahead = _run(tmp_path / "b", steps=10, resume=True, workers=2)
+    for p, q in zip(inline.parameters(), ahead.parameters(), strict=True):
+        assert torch.equal(p, q)
 
 
 def test_evaluation_frequency_does_not_change_weights(tmp_path):

@@ -66,7 +66,8 @@ def launched_world() -> tuple[int, int, int]:
 
 def is_main_process() -> bool:
     """Rank 0 (or no torchrun): the process that writes files and prints."""
-    return launched_world()[0] == 0
+    rank, world, _ = launched_world()
+    return rank == 0 or world == 1
 
 
 def local_device(device: Any) -> Any:
