@@ -146,7 +146,7 @@ def _improved(value: float, best: float | None, mode: str) -> bool:
 
 
 def fit(*, task: str, run_dir: str | Path, model: Any, optimizer: Any, scheduler: Any = None,
-        config: dict[str, Any], loop: LoopConfig, batch_at: Callable[[int], Any],
+        config: dict[str, Any], loop: LoopConfig, batch_at: Callable[..., Any],
         loss_at: Callable[[Any, Any], dict[str, Any]],
         evaluate: Callable[[Any], dict[str, float]] | None = None, best_key: str | None = None,
         best_mode: str = "max", resume: bool = False, device: Any = "cpu",
@@ -154,7 +154,10 @@ def fit(*, task: str, run_dir: str | Path, model: Any, optimizer: Any, scheduler
     """Train ``model`` for ``loop.steps`` optimizer steps (step numbers 1..steps).
 
     ``batch_at(step)`` returns the batch of that step (a pure function of the seed and step);
-    ``loss_at(model, batch)`` returns a dict of scalar tensors with the total under ``"loss"``.
+    to train under torchrun it also takes ``shard=`` (a ``core.distributed.Shard``) and returns
+    that rank's part of the step's global batch, each sample a function of its position in it.
+    ``loss_at(model, batch)`` returns a dict of scalar tensors with the total under ``"loss"``;
+    a mean over samples, or a sum divided by ``core.distributed.global_count`` of a count.
     With ``resume=True`` the run continues from ``run_dir/checkpoints/last.pt`` bit for bit.
     """
     import torch
