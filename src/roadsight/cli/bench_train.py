@@ -41,7 +41,8 @@ def _counts(text: str) -> list[int]:
               help="Synthetic frames to train on (when no --data).")
 @click.option("--data", type=click.Path(file_okay=False, exists=True), default=None,
               help="A KITTI object root instead of synthetic frames.")
-@click.option("--seed", type=int, default=0, show_default=True)
+@click.option("--seed", type=int, default=0, show_default=True,
+              help="Seed of the synthetic frames, data order and initialisation.")
 def command(preset: str, input_size: str, steps: int, batch_size: int, processes: str,
             threads: int, frames: int, data: str | None, seed: int) -> None:
     """Train the same recipe with 1 and 2 processes (torchrun, gloo on CPU) and print the
