@@ -6,26 +6,34 @@ from pathlib import Path
 
 import click
 
+from roadsight.cli.paths import OutputPath
+
 
 @click.command("demo")
 @click.option("--budget", type=click.Choice(["small", "full"]), default="small",
               show_default=True,
-              help="small: about 30 minutes on 2 CPU cores; full: the document's recipes "
-                   "(overnight or on a GPU).")
-@click.option("--out", type=click.Path(path_type=Path), default=Path("runs/demo"),
+              help="small: about 15 minutes on 2 idle CPU cores; full: the document's "
+                   "recipes (overnight or on a GPU).")
+@click.option("--out", type=OutputPath(file_okay=False, path_type=Path), default=Path("runs/demo"),
               show_default=True, help="Folder for every stage's output and report.html.")
 @click.option("--seed", type=int, default=0, show_default=True,
-              help="Seed of the synthetic world and of every random choice.")
+              help="Seed of the synthetic world, of training and of every random choice "
+                   "(the held-out test roads and tracks are fixed).")
 @click.option("--workers", type=click.IntRange(min=1), default=2, show_default=True,
               help="Processes used to render synthetic data.")
 @click.option("--force", is_flag=True,
-              help="Redo every stage (by default stages finished before are skipped).")
+              help="Redo every stage (by default a stage finished before with the same "
+                   "seed, budget and upstream stages is skipped).")
 def command(budget: str, out: Path, seed: int, workers: int, force: bool) -> None:
     """Run the whole pipeline on the synthetic world and write OUT/report.html.
 
-    Stages: synthesise KITTI object data, evaluate with the official KITTI protocol, then
-    (as they are built) train and export the detector, the video detector and tracker, and
-    the steering models. Each stage caches its output, so an interrupted demo resumes.
+    Stages: synthesise KITTI object data and evaluate a simulated detector with the official
+    KITTI protocol; train, evaluate and export the detector; synthesise tracking sequences,
+    train the F&D temporal detector and compare SORT with our tracker on its detections and
+    the detector's (TrackEval); train the seven steering architectures, drive unseen roads in
+    closed loop, and drive CarRacing. Each stage caches its output under its inputs (seed,
+    budget, the stages it reads), so an interrupted demo resumes and a new seed or budget
+    redoes what it changes.
     """
     from roadsight.demo.pipeline import run_demo
 

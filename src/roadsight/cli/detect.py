@@ -7,6 +7,7 @@ from pathlib import Path
 
 import click
 
+from roadsight.cli.paths import OutputPath
 from roadsight.core.errors import RoadsightError
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
@@ -40,7 +41,7 @@ def _size(text: str) -> tuple[int, int]:
               help=PRESET_HELP + " Gives the classes and the input size.")
 @click.option("--split", default="train", show_default=True,
               help="ImageSets split to use ('all' for every frame; 'all' is used if missing).")
-@click.option("--save", type=click.Path(dir_okay=False), default=None,
+@click.option("--save", type=OutputPath(dir_okay=False), default=None,
               help="Write the preset with these anchors to this YAML file.")
 @click.option("--seed", default=0, show_default=True, help="Seed of the k-means++ start.")
 def anchors(data: str, k: int, distance: str, preset: str, split: str, save: str | None,
@@ -91,7 +92,7 @@ def anchors(data: str, k: int, distance: str, preset: str, split: str, save: str
 @click.option("--device", default="auto", show_default=True, help="cpu, cuda, cuda:1 or auto.")
 @click.option("--name", default=None, help="Run name: the run goes to runs/detect/NAME "
                                            "(default: the preset's name).")
-@click.option("--out", "run_dir", default=None, type=click.Path(file_okay=False),
+@click.option("--out", "run_dir", default=None, type=OutputPath(file_okay=False),
               help="Run folder (overrides --name).")
 @click.option("--resume", is_flag=True, help="Continue the run in the run folder exactly.")
 @click.option("--seed", type=int, default=None, help="Seed of data order, augmentation, init.")
@@ -148,51 +149,57 @@ def train(preset: str, data: str, steps: int | None, batch_size: int | None, lr:
               help="ImageSets split ('all' for every frame; 'all' is used if missing).")
 @click.option("--limit", type=click.IntRange(min=0), default=0, show_default=True,
               help="Only the first N frames (0: all).")
-@click.option("--out", default=None, type=click.Path(file_okay=False),
-              help="Also write the KITTI result files to OUT/data/ and the error gallery "
-                   "(false positives, misses, poor localization, confusions) to OUT/gallery/.")
-@click.option("--device", default="cpu", show_default=True, help="cpu, cuda or auto.")
+@click.option("--out", default=None, type=OutputPath(file_okay=False),
+              help="Also write the KITTI result files to OUT/data/, the error gallery "
+                   "(false positives, misses, poor localization, confusions) to OUT/gallery/ "
+                   "and the metrics, speed and model size to OUT/val.json.")
+@click.option("--device", default="cpu", show_default=True,
+              help="cpu, cuda, cuda:1 or auto (a .pt model; an .onnx one runs on the CPU).")
 def val(model_path: str, data: str, split: str, limit: int, out: str | None,
         device: str) -> None:
-    """Official KITTI 2D evaluation (AP|R40, AP|R11) of a model, with speed and model size."""
+    """Official KITTI 2D evaluation (AP|R40, AP|R11) of a model, with speed (preprocess,
+    inference, postprocess per image) and, for a .pt model, its size."""
     from roadsight.core.device import resolve_device
     from roadsight.datasets.detection import DetectionFrames
-    from roadsight.detect.evaluate import Timing, evaluate_predictor
+    from roadsight.detect.evaluate import Timing, evaluate_predictor, speed_line, write_val_json
     from roadsight.detect.predictor import TorchPredictor, load_predictor
     from roadsight.detect.profile import gflops, parameter_count, size_mb
     from roadsight.formats.kitti_object import KittiObjectRoot, write_results
 
     predictor = load_predictor(model_path, str(resolve_device(device)))
     chosen = split if KittiObjectRoot(data).split_path(split).exists() else "all"
+    if chosen != split:
+        click.echo(f"note: {KittiObjectRoot(data).split_path(split)} not found: evaluating "
+                   "every frame", err=True)
     w, h = predictor.input_size[1], predictor.input_size[0]
     frames = DetectionFrames(data, predictor.classes, [w, h], split=chosen)
     timing = Timing()
     result, rows = evaluate_predictor(predictor, frames, limit, progress=True, timing=timing)
     click.echo(f"{len(rows)} frames of {data} ({chosen}), model {model_path}, input {w}x{h}")
     click.echo(result.table())
+    speed = timing.summary()
+    click.echo(speed_line(speed, predictor.input_size))
+    size = None
+    if isinstance(predictor, TorchPredictor):
+        model = predictor.model
+        size = {"parameters": parameter_count(model), "gflops": gflops(model),
+                "size_mb": size_mb(model)}
+        click.echo(f"model: {size['parameters'] / 1e6:.2f} M parameters, "
+                   f"{size['gflops']:.1f} GFLOPs, {size['size_mb']:.1f} MB")
     if out:
-        from roadsight.detect.gallery import write_gallery
+        from roadsight.detect.gallery import gallery_thresholds, write_gallery
 
         for i, labels in enumerate(rows):
             write_results(Path(out) / "data" / f"{frames.frame_ids[i]}.txt", labels)
-        # None: no detection was kept for the class; a threshold of 0.0 is a real one.
-        thresholds = {name: 0.5 if cells["moderate"].score_threshold is None
-                      else cells["moderate"].score_threshold
-                      for name, cells in result.classes.items()}
-        counts = write_gallery(Path(out) / "gallery", [frames.labels(i) for i in
-                                                       range(len(rows))], rows, frames.image,
-                               thresholds)
+        gt = [frames.labels(i) for i in range(len(rows))]
+        thresholds = gallery_thresholds(result, predictor.classes, gt)
+        counts = write_gallery(Path(out) / "gallery", gt, rows, frames.image, thresholds)
         for name, kinds in counts.items():
             click.echo(f"errors {name} (score >= {thresholds[name]:.2f}): "
                        + ", ".join(f"{kind} {n}" for kind, n in kinds.items()))
-        click.echo(f"wrote {out}/data and {out}/gallery")
-    speed = timing.summary()
-    click.echo(f"speed: load {speed['load_ms']:.1f} ms, detect {speed['predict_ms']:.1f} ms "
-               f"(resize + network + NMS) = {speed['fps']:.1f} FPS")
-    if isinstance(predictor, TorchPredictor):
-        model = predictor.model
-        click.echo(f"model: {parameter_count(model) / 1e6:.2f} M parameters, "
-                   f"{gflops(model):.1f} GFLOPs, {size_mb(model):.1f} MB")
+        write_val_json(Path(out) / "val.json", result, speed, model=model_path, data=data,
+                       split=chosen, frames=len(rows), input=f"{w}x{h}", model_size=size)
+        click.echo(f"wrote {out}/data, {out}/gallery and {out}/val.json")
 
 
 @group.command(context_settings=CONTEXT)
@@ -200,24 +207,31 @@ def val(model_path: str, data: str, split: str, limit: int, out: str | None,
               help="Checkpoint (.pt) or ONNX export (.onnx).")
 @click.argument("source", type=click.Path())
 @click.option("--out", default="runs/detect/predict", show_default=True,
-              type=click.Path(file_okay=False),
-              help="Writes OUT/data/*.txt (KITTI results) and OUT/images/*.png (drawn).")
+              type=OutputPath(file_okay=False),
+              help="Writes OUT/data/*.txt (KITTI results) and the drawn frames: OUT/images/*.png "
+                   "for images, OUT/<name>.mp4 for a video.")
+@click.option("--video", type=OutputPath(dir_okay=False), default=None,
+              help="Write the drawn frames as this .mp4 (a folder of frames: in name order, "
+                   "besides OUT/images; a video SOURCE: instead of OUT/<name>.mp4).")
+@click.option("--fps", type=click.FloatRange(min=0, min_open=True), default=None,
+              help="Frame rate of the written video (default: the source video's own, else "
+                   "10).")
 @click.option("--draw-score", type=click.FloatRange(0, 1), default=0.3, show_default=True,
               help="Draw only boxes at or above this score (all are written to data/).")
-@click.option("--device", default="cpu", show_default=True, help="cpu, cuda or auto.")
-def predict(model_path: str, source: str, out: str, draw_score: float, device: str) -> None:
-    """Detect objects in SOURCE: an image, a folder of images or a KITTI root."""
+@click.option("--device", default="cpu", show_default=True,
+              help="cpu, cuda, cuda:1 or auto (a .pt model; an .onnx one runs on the CPU).")
+def predict(model_path: str, source: str, out: str, video: str | None, fps: float | None,
+            draw_score: float, device: str) -> None:
+    """Detect objects in SOURCE: an image, a folder of images, a KITTI root or a video file
+    (.mp4, .avi, .mov, .mkv)."""
     from roadsight.core.device import resolve_device
     from roadsight.detect.predict import predict_source
     from roadsight.detect.predictor import load_predictor
 
     predictor = load_predictor(model_path, str(resolve_device(device)))
-    count = boxes = 0
-    for _, detection in predict_source(predictor, source, out, draw_score):
-        count += 1
-        boxes += int((detection["scores"] >= draw_score).sum())
-    click.echo(f"{count} images, {boxes} boxes with score >= {draw_score}; wrote {out}/data "
-               f"and {out}/images")
+    run = predict_source(predictor, source, out, draw_score, video=video, fps=fps)
+    click.echo(f"{run.frames} {run.unit}, {run.boxes} boxes with score >= {draw_score}; wrote "
+               + " and ".join(str(path) for path in run.outputs))
 
 
 @group.command(context_settings=CONTEXT)
@@ -225,7 +239,7 @@ def predict(model_path: str, source: str, out: str, draw_score: float, device: s
               help="Checkpoint (.pt) to export.")
 @click.option("--format", "fmt", type=click.Choice(["onnx"]), default="onnx", show_default=True,
               help="Export format.")
-@click.option("--out", required=True, type=click.Path(dir_okay=False), help="Output file.")
+@click.option("--out", required=True, type=OutputPath(dir_okay=False), help="Output file.")
 @click.option("--opset", type=click.IntRange(min=1), default=17, show_default=True,
               help="ONNX opset version.")
 @click.option("--int8", is_flag=True, help="Also quantize to static INT8 (needs --calib); "

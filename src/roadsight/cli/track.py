@@ -8,8 +8,8 @@ from pathlib import Path
 
 import click
 import numpy as np
-import yaml
 
+from roadsight.cli.paths import OutputPath
 from roadsight.core.atomic import atomic_write_text
 from roadsight.core.errors import RoadsightError
 
@@ -17,13 +17,9 @@ TRACKER_CHOICE = click.Choice(["sort", "bytetrack"])
 
 
 def _overrides(pairs: tuple[str, ...]) -> dict:
-    values = {}
-    for pair in pairs:
-        key, sep, text = pair.partition("=")
-        if not sep or not key:
-            raise RoadsightError(f"--set expects key=value, got {pair!r}")
-        values[key.strip()] = yaml.safe_load(text)
-    return values
+    from roadsight.core.config import parse_override
+
+    return dict(parse_override(pair) for pair in pairs)
 
 
 @click.group(name="track")
@@ -34,7 +30,7 @@ def group() -> None:
 @group.command(name="run")
 @click.option("--det", "--detections", "det_dir", required=True, type=click.Path(path_type=Path),
               help="Folder of detection files SSSS.txt (KITTI tracking, 18 fields, ids -1).")
-@click.option("--out", "out_dir", required=True, type=click.Path(path_type=Path),
+@click.option("--out", "out_dir", required=True, type=OutputPath(file_okay=False, path_type=Path),
               help="Folder to write the track files SSSS.txt (label_02 layout plus score).")
 @click.option("--tracker", type=TRACKER_CHOICE, default="bytetrack", show_default=True,
               help="sort = the SORT baseline; bytetrack = ours (two-stage + recovery).")
@@ -62,7 +58,7 @@ def run(det_dir: Path, out_dir: Path, tracker: str, seqmap: Path | None,
               help="Comma-separated trackers to compare on the same detections.")
 @click.option("--classes", default="car,pedestrian", show_default=True,
               help="Classes to score (car, pedestrian).")
-@click.option("--json", "json_path", type=click.Path(path_type=Path), default=None,
+@click.option("--json", "json_path", type=OutputPath(dir_okay=False, path_type=Path), default=None,
               help="Write {tracker: TrackEval JSON} here.")
 def evaluate(det_dir: Path, gt_dir: Path, seqmap: Path, trackers: str, classes: str,
              json_path: Path | None) -> None:
@@ -70,13 +66,16 @@ def evaluate(det_dir: Path, gt_dir: Path, seqmap: Path, trackers: str, classes: 
     from roadsight.metrics.tracking import evaluate_kitti_tracking, parse_classes
     from roadsight.track.runner import build_tracker, track_folder
 
-    names = [n.strip() for n in trackers.split(",") if n.strip()]
+    names = list(dict.fromkeys(n.strip() for n in trackers.split(",") if n.strip()))
+    if not names:
+        raise RoadsightError(f"--trackers: no tracker named in {trackers!r} (sort, bytetrack)")
+    built = {name: build_tracker(name) for name in names}  # every name checked before work
     wanted = parse_classes(classes)
     report = {}
     with tempfile.TemporaryDirectory(prefix="roadsight-track-") as tmp:
-        for name in names:
+        for name, tracker in built.items():
             out = Path(tmp) / name
-            track_folder(det_dir, out, build_tracker(name), seqmap)
+            track_folder(det_dir, out, tracker, seqmap)
             result = evaluate_kitti_tracking(gt_dir, out, seqmap, classes=wanted)
             click.echo(f"== {name}\n{result.table()}")
             report[name] = result.to_json_dict()
@@ -84,10 +83,42 @@ def evaluate(det_dir: Path, gt_dir: Path, seqmap: Path, trackers: str, classes: 
         atomic_write_text(json_path, json.dumps(report, indent=2) + "\n")
 
 
+@group.command(name="compare")
+@click.option("--det-root", required=True, type=click.Path(path_type=Path, file_okay=False),
+              help="Folder of detection folders: base/ and <variant>-s<seed>/ (as `roadsight "
+                   "video compare` writes them under OUT/detections).")
+@click.option("--gt", "gt_dir", required=True, type=click.Path(path_type=Path),
+              help="KITTI tracking root (or its label_02 folder) with the ground truth.")
+@click.option("--seqmap", required=True, type=click.Path(path_type=Path),
+              help="Sequences to track and score ('SSSS empty 000000 NNNNNN').")
+@click.option("--out", "out_dir", required=True, type=OutputPath(file_okay=False, path_type=Path),
+              help="Writes OUT/<folder>/<tracker>/SSSS.txt tracks and OUT/compare.json.")
+@click.option("--trackers", default="sort,bytetrack", show_default=True,
+              help="Comma-separated trackers; the margin printed is last minus first.")
+@click.option("--classes", default="car,pedestrian", show_default=True,
+              help="Classes to score (car, pedestrian).")
+def compare(det_root: Path, gt_dir: Path, seqmap: Path, out_dir: Path, trackers: str,
+            classes: str) -> None:
+    """Track every detector's output with every tracker: HOTA, MOTA, IDF1, IDSW mean ± std.
+
+    One row per detection source (Base, each temporal variant over its seeds), tracker and
+    class, then the HOTA margin of the last tracker over the first (ours - SORT).
+    """
+    from roadsight.metrics.tracking import parse_classes
+    from roadsight.track.compare import compare_trackers, format_rows
+
+    names = [n.strip() for n in trackers.split(",") if n.strip()]
+    summary = compare_trackers(det_root, gt_dir, seqmap, out_dir, names,
+                               parse_classes(classes))
+    click.echo(format_rows(summary))
+    atomic_write_text(out_dir / "compare.json", json.dumps(summary, indent=2) + "\n")
+    click.echo(f"wrote {out_dir}/compare.json")
+
+
 @group.command(name="perturb")
 @click.option("--gt", "gt_dir", required=True, type=click.Path(path_type=Path),
               help="KITTI tracking root (or its label_02 folder) to make detections from.")
-@click.option("--out", "out_dir", required=True, type=click.Path(path_type=Path),
+@click.option("--out", "out_dir", required=True, type=OutputPath(file_okay=False, path_type=Path),
               help="Folder to write detection files SSSS.txt (18 fields, ids -1).")
 @click.option("--seqmap", type=click.Path(path_type=Path), default=None,
               help="Only these sequences (default: every label file).")
@@ -116,6 +147,9 @@ def perturb(gt_dir: Path, out_dir: Path, seqmap: Path | None, drop: float, jitte
              else sorted(p.stem for p in label_dir.glob("*.txt")))
     if not names:
         raise RoadsightError(f"no label files in {label_dir}")
+    if out_dir.resolve() == label_dir.resolve():
+        raise RoadsightError(f"{out_dir}: the output folder is the label folder; the "
+                             "detections would overwrite the ground truth")
     config = PerturbConfig(drop_rate=drop, jitter=jitter, false_positive_rate=false_positives)
     for name in names:
         labels = read_tracking_labels(label_dir / f"{name}.txt")
@@ -129,8 +163,9 @@ def perturb(gt_dir: Path, out_dir: Path, seqmap: Path | None, drop: float, jitte
 @click.option("--model", "model_path", required=True, type=click.Path(dir_okay=False),
               help="Detector (detect) or temporal detector (video) checkpoint.")
 @click.argument("source", type=click.Path(exists=True))
-@click.option("--out", required=True, type=click.Path(),
-              help="annotated.mp4 (a video) or a folder for numbered PNG frames.")
+@click.option("--out", required=True, type=OutputPath(),
+              help="annotated.mp4 (a video), annotated.gif, or a folder for numbered PNG "
+                   "frames.")
 @click.option("--tracker", type=TRACKER_CHOICE, default="bytetrack", show_default=True,
               help="Which tracker links the detections.")
 @click.option("--trail", type=click.IntRange(min=0), default=15, show_default=True,
@@ -147,10 +182,11 @@ def predict(model_path: str, source: str, out: str, tracker: str, trail: int, fp
     from roadsight.core.checkpoint import load_model
     from roadsight.core.device import resolve_device
     from roadsight.detect.predictor import to_input
-    from roadsight.report.video import write_frames
+    from roadsight.report.video import frames_target, write_frames
     from roadsight.track.annotate import TrackDrawer, read_frames, track_stream
     from roadsight.track.runner import build_tracker
 
+    frames_target(out)  # a suffix we cannot write is refused before the model loads
     chosen = resolve_device(device)
     model = load_model(model_path).to(chosen)
     detector = getattr(model, "detector", model)   # a video model wraps its detector

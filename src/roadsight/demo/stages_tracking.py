@@ -2,15 +2,13 @@
 
 from __future__ import annotations
 
-import io
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from roadsight.core.atomic import atomic_write_bytes
-
 TRACKERS = (("SORT", "sort"), ("ours (ByteTrack + OC-SORT recovery)", "bytetrack"))
+TEMPORAL_NAMES = {"FD": "F&D"}
 
 
 def synth_tracking(folder: Path, sequences: int, frames: int, seed: int, workers: int,
@@ -26,8 +24,16 @@ def synth_tracking(folder: Path, sequences: int, frames: int, seed: int, workers
     return {"root": str(folder / "kitti" / "training"), "split": split, "frames": frames}
 
 
-def tracking_eval(folder: Path, root: Path, checkpoint: Path, seed: int) -> dict[str, Any]:
-    """Base per-frame AP on the val sequences, then SORT vs ours on two detection sources."""
+def tracking_eval(folder: Path, root: Path, checkpoint: Path, video_checkpoint: Path,
+                  seed: int) -> dict[str, Any]:
+    """Base per-frame AP on the val sequences, then SORT vs ours on three detection sources.
+
+    The sources: the still-image detector alone (Base), the temporal detector trained by the
+    video stage (``video_checkpoint``; tracking is what chapter 4 is for), and the labels with
+    misses, jitter and false positives (the trackers' upper range). The clip shows our
+    tracker on the temporal detector's detections.
+    """
+    from roadsight.core.checkpoint import load_model
     from roadsight.formats.kitti_tracking import (
         CONVERSION_NOTE,
         KittiTrackingRoot,
@@ -48,6 +54,9 @@ def tracking_eval(folder: Path, root: Path, checkpoint: Path, seed: int) -> dict
     base = TemporalDetector(detector, VideoModelConfig(variant="base"))
     write_stream(base, root, sequences, folder / "det-detector")
     ap = per_frame_ap(root, folder / "det-detector", seqmap)
+    temporal = load_model(video_checkpoint, task="video")
+    temporal_name = TEMPORAL_NAMES.get(temporal.config.variant, temporal.config.variant)
+    write_stream(temporal, root, sequences, folder / "det-temporal")
 
     perturbed = folder / "det-perturbed"
     for name in sequences:
@@ -56,7 +65,8 @@ def tracking_eval(folder: Path, root: Path, checkpoint: Path, seed: int) -> dict
         write_tracking_results(perturbed / f"{name}.txt",
                                perturb_sequence(labels, PerturbConfig(), rng))
     rows = []
-    for source, det_dir in (("trained detector", folder / "det-detector"),
+    for source, det_dir in (("detector alone (Base)", folder / "det-detector"),
+                            (f"temporal detector ({temporal_name})", folder / "det-temporal"),
                             ("labels with misses, jitter, false positives", perturbed)):
         for label, name in TRACKERS:
             out = folder / "tracks" / det_dir.name / name
@@ -65,10 +75,11 @@ def tracking_eval(folder: Path, root: Path, checkpoint: Path, seed: int) -> dict
             for cls, values in result.classes.items():
                 rows.append([source, label, cls, values["HOTA"], values["DetA"],
                              values["AssA"], values["MOTA"], values["IDSW"], values["IDF1"]])
-    clip = _annotated_clip(folder / "clip.gif", tracking_root, next(iter(sequences)), perturbed)
+    clip = _annotated_clip(folder / "clip.gif", tracking_root, next(iter(sequences)),
+                           folder / "det-temporal")
     return {"note": CONVERSION_NOTE, "ap_table": ap.table(), "ap_map_r40": ap.map_r40,
             "ap_rows": _ap_rows(ap), "tracking_rows": rows, "clip": str(clip),
-            "sequences": list(sequences)}
+            "sequences": list(sequences), "temporal": temporal_name}
 
 
 def _ap_rows(result) -> list[list[Any]]:
@@ -78,11 +89,10 @@ def _ap_rows(result) -> list[list[Any]]:
 
 
 def _annotated_clip(path: Path, root, sequence: str, det_dir: Path) -> Path:
-    """A GIF of one val sequence with our tracker's boxes, ids and trails."""
-    from PIL import Image
-
+    """A GIF of one val sequence: our tracker on ``det_dir``'s detections (boxes, ids, trails)."""
     from roadsight.formats.kitti_object import read_image
     from roadsight.formats.kitti_tracking import read_tracking_results
+    from roadsight.report.video import write_gif
     from roadsight.track.annotate import TrackDrawer
     from roadsight.track.runner import build_tracker
 
@@ -90,15 +100,13 @@ def _annotated_clip(path: Path, root, sequence: str, det_dir: Path) -> Path:
     tracker = build_tracker("bytetrack")
     tracker.reset()
     draw = TrackDrawer()
-    frames = []
     n_frames = root.frame_count(sequence) or int(detections.frame.max()) + 1
-    for frame in range(min(n_frames, 60)):
-        rows = detections.at_frame(frame)
-        tracks = tracker.update(rows.bbox, rows.score, rows.type)
-        rgb = draw(read_image(root.image_path(sequence, frame)), tracks)
-        frames.append(Image.fromarray(rgb).convert("P", palette=Image.Palette.ADAPTIVE))
-    buffer = io.BytesIO()
-    frames[0].save(buffer, format="GIF", save_all=True, append_images=frames[1:], duration=100,
-                   loop=0)
-    atomic_write_bytes(path, buffer.getvalue())
+
+    def frames():
+        for frame in range(min(n_frames, 60)):
+            rows = detections.at_frame(frame)
+            tracks = tracker.update(rows.bbox, rows.score, rows.type)
+            yield draw(read_image(root.image_path(sequence, frame)), tracks)
+
+    write_gif(frames(), path, fps=10.0)
     return path

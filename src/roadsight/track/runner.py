@@ -9,6 +9,7 @@ from pathlib import Path
 import numpy as np
 from tqdm import tqdm
 
+from roadsight.core.config import config_from_dict, config_to_dict
 from roadsight.core.errors import RoadsightError
 from roadsight.formats.kitti_tracking import (
     TrackingLabels,
@@ -33,7 +34,10 @@ def build_tracker(name: str, **overrides: float | int | bool) -> OnlineTracker:
     if unknown:
         raise RoadsightError(f"{name} has no parameter {', '.join(unknown)}; "
                              f"it has {', '.join(sorted(known))}")
-    return tracker_cls(replace(config_cls(), **overrides))
+    # Typed like every config: a string where a number belongs would otherwise reach numpy.
+    config = config_from_dict(config_cls, {**config_to_dict(config_cls()), **overrides},
+                              where=name)
+    return tracker_cls(config)
 
 
 def track_frames(tracker: OnlineTracker,
@@ -85,6 +89,11 @@ def track_folder(det_dir: str | Path, out_dir: str | Path, tracker: OnlineTracke
     gets a result file (empty when nothing was tracked), as TrackEval requires.
     """
     det_dir, out_dir = Path(det_dir), Path(out_dir)
+    if not det_dir.is_dir():
+        raise RoadsightError(f"{det_dir}: no such folder (expected detection files SSSS.txt)")
+    if out_dir.resolve() == det_dir.resolve():
+        raise RoadsightError(f"{out_dir}: the output folder is the detection folder; the tracks "
+                             "would overwrite the detections")
     if seqmap is not None:
         plan = [(e.name, e.n_frames) for e in read_seqmap(seqmap)]
     else:
