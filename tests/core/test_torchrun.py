@@ -110,6 +110,7 @@ def test_two_processes_land_on_the_weights_of_one(tmp_path: Path) -> None:
         sorted(p.name for p in (tmp_path / "one").iterdir())
 
 
+@pytest.mark.slow  # a whole torchrun launch for one refusal (Shard's unit test is fast)
 def test_batch_size_must_split_evenly_across_processes(tmp_path: Path) -> None:
     data = _kitti(tmp_path / "kitti")
     done = subprocess.run(roadsight(["detect", "train", "--data", str(data), "--steps", "1",
