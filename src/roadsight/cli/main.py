@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import os
 import sys
 
 import click
@@ -35,6 +36,8 @@ bench = _group("bench", "Benchmarks against peers measured in the same run.", {
     "detect": ("roadsight.cli.bench_detect:command", "Detector speed vs peers (eager, ONNX)."),
     "drive": ("roadsight.cli.drive:bench", "Steering model latency and training throughput."),
     "track": ("roadsight.cli.track:bench", "Tracker speed, SORT vs ours, in the same run."),
+    "train": ("roadsight.cli.bench_train:command",
+              "Data-parallel training speed-up (torchrun, 1 vs 2 processes)."),
 })
 
 main_group = _group("roadsight", "roadsight: camera perception for autonomous driving.\n\n"
@@ -52,6 +55,10 @@ for sub in (data, evaluate, bench):
 
 def main(argv: list[str] | None = None) -> None:
     """Run the CLI; a ``RoadsightError`` becomes one line on stderr and exit code 2."""
+    from roadsight.core.distributed import is_main_process
+
+    if not is_main_process():  # under torchrun rank 0 reports; the others' errors still show
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115 (for the life of the process)
     try:
         # With standalone_mode=False click returns the code of ``ctx.exit(code)``.
         code = main_group.main(args=argv, prog_name="roadsight", standalone_mode=False)

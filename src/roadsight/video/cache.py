@@ -25,6 +25,7 @@ import torch
 from torch import Tensor
 from tqdm import tqdm
 
+from roadsight.core.distributed import WHOLE, Shard
 from roadsight.core.errors import RoadsightError
 from roadsight.core.seeding import step_rng
 from roadsight.datasets.clips import TrackingClips
@@ -121,6 +122,8 @@ class CachedClipBatches:
         rng = step_rng(self.seed, step, stream=3)
         return [int(v) for v in rng.integers(self.cache.views, size=self.batch_size)]
 
-    def __call__(self, step: int):
-        indices = self.indices(step)
-        return self.cache.batch(indices, views=self.views(step)[:len(indices)])
+    def __call__(self, step: int, shard: Shard = WHOLE):
+        """The batch of ``step``, or the ``shard`` of it one process of several computes."""
+        indices, views = self.indices(step), self.views(step)
+        part = shard.positions(self.batch_size)
+        return self.cache.batch([indices[p] for p in part], views=[views[p] for p in part])
