@@ -32,14 +32,18 @@ def synth() -> None:
               help="Image height in pixels (default KITTI's 375).")
 @click.option("--focal", type=click.FloatRange(min=0, min_open=True), default=None,
               help="Focal length in pixels (default KITTI's 721.5, scaled with --width).")
+@click.option("--randomize", type=click.IntRange(0, 3), default=0, show_default=True,
+              help="Domain randomisation level: 0 none (the plain look), 1 sensor (exposure, "
+                   "white balance, blur, noise, JPEG), 2 also random colours, light, textures, "
+                   "camera height and pitch, 3 also distractor clutter.")
 def object_command(out: Path, frames: int, seed: int, workers: int, width: int | None,
-                   height: int | None, focal: float | None) -> None:
+                   height: int | None, focal: float | None, randomize: int) -> None:
     """KITTI object benchmark layout: images, 15-field labels, calib files, split files."""
     from roadsight.synth.camera import Camera
     from roadsight.synth.object_set import write_object_set
 
     camera = Camera.kitti(width, height, focal)
-    write_object_set(out, frames, seed, camera, workers)
+    write_object_set(out, frames, seed, camera, workers, randomize)
     click.echo(f"wrote {frames} frames ({camera.width}x{camera.height}) -> {out}")
 
 

@@ -76,9 +76,16 @@ def anchors(data: str, k: int, distance: str, preset: str, split: str, save: str
 @group.command(context_settings=CONTEXT)
 @click.option("--config", "preset", default="squeezenet-v1", show_default=True,
               help=PRESET_HELP)
-@click.option("--data", required=True, type=click.Path(file_okay=False),
+@click.option("--data", required=True, multiple=True, type=click.Path(file_okay=False),
               help="KITTI object root; trains on ImageSets/train.txt, validates on val.txt "
-                   "(every frame for a missing split).")
+                   "(every frame for a missing split). Repeat it to train on several roots "
+                   "(validation: the first).")
+@click.option("--mix", default=None,
+              help="Share of each --data root in every batch, e.g. 0.7,0.3 (default equal; "
+                   "a preset's data.synthetic takes its share first).")
+@click.option("--init", "init", default=None, type=click.Path(dir_okay=False),
+              help="Start from a whole detector checkpoint (trunk and head; classes, anchors "
+                   "and input size must match), with a fresh schedule, unlike --resume.")
 @click.option("--steps", type=click.IntRange(min=1), default=None,
               help="Optimizer steps (preset: 50000).")
 @click.option("--batch-size", type=click.IntRange(min=1), default=None,
@@ -96,9 +103,10 @@ def anchors(data: str, k: int, distance: str, preset: str, split: str, save: str
 @click.option("--resume", is_flag=True, help="Continue the run in the run folder exactly.")
 @click.option("--seed", type=int, default=None, help="Seed of data order, augmentation, init.")
 @click.argument("overrides", nargs=-1)
-def train(preset: str, data: str, steps: int | None, batch_size: int | None, lr: float | None,
-          weights: str | None, device: str, name: str | None, run_dir: str | None,
-          resume: bool, seed: int | None, overrides: tuple[str, ...]) -> None:
+def train(preset: str, data: tuple[str, ...], mix: str | None, init: str | None,
+          steps: int | None, batch_size: int | None, lr: float | None, weights: str | None,
+          device: str, name: str | None, run_dir: str | None, resume: bool, seed: int | None,
+          overrides: tuple[str, ...]) -> None:
     """Train a detector; OVERRIDES are key=value config edits (e.g. model.input_size=[624,192]
     optim.warmup_steps=200 model.anchors=null)."""
     from roadsight.core.config import apply_overrides, load_config
@@ -119,6 +127,13 @@ def train(preset: str, data: str, steps: int | None, batch_size: int | None, lr:
                                 lr=optim.lr if lr is None else lr)
     config = dataclasses.replace(config, optim=optim,
                                  seed=seed if seed is not None else config.seed)
+    if mix is not None:
+        try:
+            shares = [float(v) for v in mix.split(",")]
+        except ValueError:
+            raise RoadsightError(f"--mix {mix!r}: expected comma-separated numbers, e.g. "
+                                 f"0.7,0.3") from None
+        config = dataclasses.replace(config, data=dataclasses.replace(config.data, mix=shares))
     if weights is not None:
         backbone = dataclasses.replace(config.model.backbone,
                                        weights=None if weights == "none" else weights)
@@ -126,12 +141,14 @@ def train(preset: str, data: str, steps: int | None, batch_size: int | None, lr:
                                                                        backbone=backbone))
     from roadsight.formats.kitti_object import KittiObjectRoot
 
-    kitti = KittiObjectRoot(data)
-    for split in (config.data.train_split, config.data.val_split):
-        if not kitti.split_path(split).exists():
-            click.echo(f"note: {kitti.split_path(split)} not found: using every frame for "
-                       f"{split}", err=True)
-    result, _ = run_training(config, data, folder, resume=resume,
+    for root in data:
+        kitti = KittiObjectRoot(root)
+        for split in (config.data.train_split, config.data.val_split)[:2 if root == data[0]
+                                                                       else 1]:
+            if not kitti.split_path(split).exists():
+                click.echo(f"note: {kitti.split_path(split)} not found: using every frame "
+                           f"for {split}", err=True)
+    result, _ = run_training(config, list(data), folder, resume=resume, init=init,
                              device=str(resolve_device(device)))
     click.echo(f"run: {folder}  step {result.step}  last: {result.last_path}"
                + (f"  best: {result.best_path}" if result.best_path else ""))

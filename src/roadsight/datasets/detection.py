@@ -73,6 +73,7 @@ class DetectionFrames:
         self._labels: dict[int, ObjectLabels] = {}
         self._images: dict[int, np.ndarray] = {}
         self._cache_bytes, self._cache_limit = 0, cache_mb * 2**20
+        self.paste_bank: list = []  # real object crops for copy-paste (datasets.copy_paste)
 
     def __len__(self) -> int:
         return len(self.frame_ids)
@@ -104,6 +105,10 @@ class DetectionFrames:
                               truncated=torch.from_numpy(t["truncated"]),
                               occluded=torch.from_numpy(t["occluded"]),
                               ignore=torch.from_numpy(t["ignore"]).reshape(-1, 4))
+        if rng is not None and config is not None and config.copy_paste.prob > 0:
+            from roadsight.datasets.copy_paste import paste_objects
+
+            raw = paste_objects(raw, self.paste_bank, rng, config.copy_paste)
         out = augment(raw, (self.height, self.width), rng, config)
         if self.min_height > 0:
             low = (out.boxes[:, 3] - out.boxes[:, 1]) < self.min_height

@@ -21,8 +21,35 @@ from torchvision.transforms.v2 import functional as TF
 
 
 @dataclass
+class CopyPaste:
+    """Pasting real object crops into training frames (``datasets.copy_paste``); off at 0.
+
+    Crops are the train frames' own clean objects (at least ``min_height`` source pixels tall,
+    occlusion at most ``max_occluded``, truncation at most ``max_truncated``) cut with a
+    feathered ``margin`` (share of the box size) around the box: the mask is estimated from
+    the box. Each pasted frame gets 1..``max_objects`` of them, placed on the road plane
+    (height proportional to the bottom edge's distance below the horizon) at ``scale`` of
+    their own distance.
+    """
+
+    prob: float = 0.0
+    max_objects: int = 3
+    margin: float = 0.08
+    min_height: float = 25.0
+    max_occluded: int = 0
+    max_truncated: float = 0.15
+    scale: list[float] = field(default_factory=lambda: [0.7, 1.4])
+
+
+@dataclass
 class AugmentConfig:
-    """Augmentation strengths; ``flip=False``, ``scale=[1, 1]`` and zeros give a plain resize."""
+    """Augmentation strengths; ``flip=False``, ``scale=[1, 1]`` and zeros give a plain resize.
+
+    ``crop``: when the scale draws above 1, the offset is drawn so the frame still covers the
+    whole input: a random crop with KITTI's aspect, not a zoom with grey borders. ``hue``: the
+    hue jitter (share of a turn). Both are off by default, which keeps older presets' random
+    draws, and so their batches, exactly as they were.
+    """
 
     flip: bool = True
     scale: list[float] = field(default_factory=lambda: [0.9, 1.15])
@@ -30,7 +57,10 @@ class AugmentConfig:
     brightness: float = 0.25
     contrast: float = 0.25
     saturation: float = 0.25
+    hue: float = 0.0
+    crop: bool = False
     min_visible: float = 0.5  # a box keeping less of its area than this becomes ignored
+    copy_paste: CopyPaste = field(default_factory=CopyPaste)
 
 
 @dataclass(frozen=True)
@@ -108,19 +138,27 @@ def photometric(sample: DetectionSample, rng: np.random.Generator,
                              (config.saturation, TF.adjust_saturation)):
         if strength > 0:
             image = adjust(image, float(rng.uniform(1 - strength, 1 + strength)))
+    if config.hue > 0:
+        image = TF.adjust_hue(image.clamp(0, 1), float(rng.uniform(-config.hue, config.hue)))
     return replace(sample, image=image.clamp(0, 1))
 
 
 def augment(sample: DetectionSample, out_size: tuple[int, int], rng: np.random.Generator | None,
             config: AugmentConfig | None) -> DetectionSample:
-    """Scale/translate jitter, flip and photometric jitter (or just the resize without rng)."""
+    """Scale/translate jitter (or a random crop), flip and photometric jitter (or just the
+    resize without rng)."""
     if rng is None or config is None:
         return resize_and_place(sample, out_size, min_visible=0.0)
     scale = float(rng.uniform(*config.scale))
     out_h, out_w = out_size
     # Centre the scaled frame, then shift it by up to ``translate`` of the input size.
-    dx = (out_w - out_w * scale) / 2 + rng.uniform(-1, 1) * config.translate * out_w
-    dy = (out_h - out_h * scale) / 2 + rng.uniform(-1, 1) * config.translate * out_h
+    if config.crop and scale > 1:
+        # Any window of the scaled frame, so the input stays covered (offsets are <= 0).
+        dx = rng.uniform(0, 1) * (out_w - out_w * scale)
+        dy = rng.uniform(0, 1) * (out_h - out_h * scale)
+    else:
+        dx = (out_w - out_w * scale) / 2 + rng.uniform(-1, 1) * config.translate * out_w
+        dy = (out_h - out_h * scale) / 2 + rng.uniform(-1, 1) * config.translate * out_h
     sample = resize_and_place(sample, out_size, scale, (dx, dy), config.min_visible)
     if config.flip and rng.random() < 0.5:
         sample = horizontal_flip(sample)

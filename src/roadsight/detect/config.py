@@ -59,9 +59,36 @@ class ModelConfig:
 
 
 @dataclass
-class DataConfig:
-    """Which frames to train and validate on, and what counts as a trainable box."""
+class SyntheticData:
+    """Synthetic frames a preset trains on besides the user's ``--data`` roots.
 
+    Rendered once by ``roadsight data synth object`` rules into a cache folder keyed on every
+    field that changes the pixels (``detect.synthetic_cache``); ``share`` is the synthetic
+    root's share of every batch, the rest goes to the ``--data`` roots. ``pretrain_steps`` > 0
+    first trains the same model on these frames alone for that many steps (cached too, keyed
+    on its whole config, so runs on other real roots share it) and starts from it, as
+    ``--init`` would (``detect.pretrain``).
+    """
+
+    frames: int = 300
+    seed: int = 0
+    randomize: int = 0  # domain randomisation level 0..3 (synth.randomize)
+    width: int = 624
+    height: int = 188
+    share: float = 0.5
+    pretrain_steps: int = 0
+
+
+@dataclass
+class DataConfig:
+    """Which frames to train and validate on, and what counts as a trainable box.
+
+    ``mix``: share of each ``--data`` root in every batch (equal when None); ``synthetic``:
+    synthetic frames rendered into a cache on first use and mixed in (None: none).
+    """
+
+    synthetic: SyntheticData | None = None
+    mix: list[float] | None = None
     train_split: str = "train"
     val_split: str = "val"
     val_max_frames: int = 0  # 0: every validation frame in periodic evaluation

@@ -10,6 +10,7 @@ in the saved config, so the checkpoint rebuilds the same model.
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
@@ -17,14 +18,20 @@ import numpy as np
 import torch
 
 from roadsight.core.config import config_to_dict
+from roadsight.core.errors import ConfigError, RoadsightError
 from roadsight.core.seeding import seed_everything
 from roadsight.core.trainer import FitResult, fit
-from roadsight.datasets.detection import DetectionBatches, DetectionFrames
+from roadsight.datasets.copy_paste import crop_bank
+from roadsight.datasets.detection import DetectionFrames
+from roadsight.datasets.mixed import MixedBatches, normalise_mix
 from roadsight.detect.anchors import anchors_kmeans
 from roadsight.detect.config import DetectConfig
 from roadsight.detect.evaluate import evaluate_predictor, metrics_of
+from roadsight.detect.init import init_weights
 from roadsight.detect.model import build_detector
 from roadsight.detect.predictor import TorchPredictor
+from roadsight.detect.pretrain import pretrained_checkpoint
+from roadsight.detect.synthetic_cache import synthetic_root
 from roadsight.formats.kitti_object import KittiObjectRoot
 
 
@@ -82,22 +89,57 @@ def _frames(config: DetectConfig, data: Path, split: str) -> DetectionFrames:
                            min_height=config.data.min_height, cache_mb=config.data.cache_mb)
 
 
-def train(config: DetectConfig, data: str | Path, run_dir: str | Path, *, resume: bool = False,
-          device: str = "cpu", progress: bool = True) -> tuple[FitResult, DetectConfig]:
-    """Train on ``data``'s train split (all frames without one); evaluate on its val split."""
+def training_roots(config: DetectConfig, data: Sequence[Path], progress: bool = True
+                   ) -> tuple[list[Path], np.ndarray]:
+    """The roots one batch draws from and each one's share: ``data.synthetic`` (rendered on
+    first use) takes its ``share``, the ``--data`` roots the rest in ``data.mix``."""
+    weights = normalise_mix(config.data.mix, len(data))
+    spec = config.data.synthetic
+    if spec is None:
+        return list(data), weights
+    if not 0 <= spec.share < 1:
+        raise ConfigError(f"data.synthetic.share {spec.share}: must be in [0, 1)")
+    root = synthetic_root(spec, progress)
+    return [root, *data], np.concatenate([[spec.share], (1 - spec.share) * weights])
+
+
+def train(config: DetectConfig, data: str | Path | Sequence[str | Path], run_dir: str | Path, *,
+          resume: bool = False, init: str | Path | None = None, device: str = "cpu",
+          progress: bool = True) -> tuple[FitResult, DetectConfig]:
+    """Train on the train splits of ``data``'s roots (all frames without one), mixed per
+    ``config.data``; evaluate on the first root's val split. ``init``: start from the weights
+    of a whole detector checkpoint (``detect.init``)."""
     seed_everything(config.seed)
-    train_frames = _frames(config, Path(data), config.data.train_split)
-    val_frames = _frames(config, Path(data), config.data.val_split)
+    data = [Path(data)] if isinstance(data, (str, Path)) else [Path(d) for d in data]
+    if not data:
+        raise RoadsightError("no training data: give at least one --data root")
+    roots, weights = training_roots(config, data, progress)
+    train_frames = [_frames(config, root, config.data.train_split) for root in roots]
+    val_frames = _frames(config, data[0], config.data.val_split)
+    state = None
+    spec = config.data.synthetic
+    if spec is not None and spec.pretrain_steps > 0 and init is None and not resume:
+        init = pretrained_checkpoint(config, device, progress)
+    if init is not None and not resume:
+        config, state = init_weights(config, init)
     if config.model.anchors is None:
-        shapes = anchors_kmeans(label_sizes(train_frames), config.model.anchors_k,
-                                seed=config.seed)
+        sizes = np.concatenate([label_sizes(f) for f in train_frames])
+        shapes = anchors_kmeans(sizes, config.model.anchors_k, seed=config.seed)
         config = replace(config, model=replace(config.model, anchors=np.round(shapes, 2)
                                                .tolist()))
     model = build_detector(config.model)
+    if state is not None:
+        model.load_state_dict(state)
+    paste = config.data.augment.copy_paste
+    if paste.prob > 0:
+        # Real crops only: the --data roots' own train frames, never the synthetic ones.
+        bank = crop_bank(train_frames[len(roots) - len(data):], paste)
+        for frames in train_frames:
+            frames.paste_bank = bank
     optimizer = make_optimizer(config, model)
     scheduler = torch.optim.lr_scheduler.LambdaLR(optimizer, lr_lambda(config))
-    batches = DetectionBatches(train_frames, config.optim.batch_size, config.seed,
-                               config.data.augment)
+    batches = MixedBatches(train_frames, weights, config.optim.batch_size, config.seed,
+                           [config.data.augment] * len(train_frames))
 
     def loss_at(net, batch):
         images, targets = batch

@@ -29,6 +29,7 @@ from roadsight.synth.camera import KITTI_BASELINE, Camera
 from roadsight.synth.labels import LabelRules, frame_labels, to_object_labels
 from roadsight.synth.layout import street_scene
 from roadsight.synth.png import write_png
+from roadsight.synth.randomize import LEVELS, randomize_image, randomize_scene
 from roadsight.synth.road import CameraPose
 from roadsight.synth.scene import Scene
 from roadsight.synth.write_behind import write_behind
@@ -53,6 +54,7 @@ class ObjectFrame:
 
     image: np.ndarray  # (H, W, 3) uint8
     labels: ObjectLabels
+    camera: Camera | None = None  # the camera that drew it (randomised per frame at level 2+)
 
 
 def object_scene(seed: int, index: int) -> tuple[Scene, CameraPose, float]:
@@ -64,18 +66,27 @@ def object_scene(seed: int, index: int) -> tuple[Scene, CameraPose, float]:
 
 
 def object_frame(seed: int, index: int, camera: Camera | None = None,
-                 rules: LabelRules | None = None, image: bool = True) -> ObjectFrame:
+                 rules: LabelRules | None = None, image: bool = True,
+                 randomize: int = 0) -> ObjectFrame:
     """Frame ``index`` of the object data set of ``seed`` (a new street every frame).
 
     ``image=False`` skips shading (labels are identical; ``image`` is then None).
+    ``randomize``: domain randomisation level 0..3 (``synth.randomize``; 0 draws nothing).
     """
     camera = camera or Camera.kitti()
     scene, pose, s = object_scene(seed, index)
+    shuffle = np.random.default_rng([seed, index, 2]) if randomize else None
+    if shuffle is not None:
+        scene, camera = randomize_scene(scene, camera, randomize, shuffle)
     rng = np.random.default_rng([seed, index, 1])
     frame, drawn = scene.render(camera, pose, s, rng, image=image)
     objects, dontcare = frame_labels(frame.raster, drawn, scene, camera, pose,
                                      rules or LabelRules())
-    return ObjectFrame(frame.image, to_object_labels(objects, dontcare))
+    labels = to_object_labels(objects, dontcare)
+    pixels = frame.image
+    if shuffle is not None and pixels is not None:
+        pixels = randomize_image(pixels, labels, randomize, shuffle)
+    return ObjectFrame(pixels, labels, camera)
 
 
 def frame_id(index: int) -> str:
@@ -86,20 +97,21 @@ def _write_frame(kitti: KittiObjectRoot, index: int, frame: ObjectFrame, camera:
     fid = frame_id(index)
     write_png(kitti.image_path(fid), frame.image)
     write_labels(kitti.label_path(fid), frame.labels)
-    write_calib(kitti.calib_path(fid), calib_for(camera))
+    write_calib(kitti.calib_path(fid), calib_for(frame.camera or camera))
 
 
-def _write_one(job: tuple[Path, int, int, Camera]) -> int:
-    out, seed, index, camera = job
-    _write_frame(KittiObjectRoot(out), index, object_frame(seed, index, camera), camera)
+def _write_one(job: tuple[Path, int, int, Camera, int]) -> int:
+    out, seed, index, camera, randomize = job
+    _write_frame(KittiObjectRoot(out), index,
+                 object_frame(seed, index, camera, randomize=randomize), camera)
     return index
 
 
-def _write_in_process(jobs: list[tuple[Path, int, int, Camera]]) -> Iterator[int]:
+def _write_in_process(jobs: list[tuple[Path, int, int, Camera, int]]) -> Iterator[int]:
     """One process: render frame i + 1 while a writer thread compresses and writes frame i."""
     def frames():
-        for out, seed, index, camera in jobs:
-            yield out, index, object_frame(seed, index, camera), camera
+        for out, seed, index, camera, randomize in jobs:
+            yield out, index, object_frame(seed, index, camera, randomize=randomize), camera
 
     for _, index, _, _ in write_behind(
             frames(), lambda job: _write_frame(KittiObjectRoot(job[0]), *job[1:])):
@@ -116,10 +128,13 @@ def _map(jobs: list, workers: int, desc: str) -> Iterator:
 
 
 def write_object_set(out: str | Path, frames: int, seed: int, camera: Camera | None = None,
-                     workers: int = 1) -> KittiObjectRoot:
-    """Write ``frames`` frames as a KITTI object root under ``out`` with a 70/30 split."""
+                     workers: int = 1, randomize: int = 0) -> KittiObjectRoot:
+    """Write ``frames`` frames as a KITTI object root under ``out`` with a 70/30 split;
+    ``randomize`` is the domain randomisation level (``synth.randomize``)."""
     if frames < 1:
         raise RoadsightError(f"--frames must be at least 1, not {frames}")
+    if randomize not in LEVELS:
+        raise RoadsightError(f"--randomize must be 0..3, not {randomize}")
     if workers < 1:
         raise RoadsightError(f"--workers must be at least 1, not {workers}")
     camera = camera or Camera.kitti()
@@ -128,7 +143,7 @@ def write_object_set(out: str | Path, frames: int, seed: int, camera: Camera | N
     kitti = KittiObjectRoot(root)
     for folder in (kitti.image_dir, kitti.label_dir, kitti.calib_dir):
         folder.mkdir(parents=True, exist_ok=True)
-    jobs = [(root, seed, i, camera) for i in range(frames)]
+    jobs = [(root, seed, i, camera, randomize) for i in range(frames)]
     for _ in _map(jobs, workers, "synth object"):
         pass
     ids = [frame_id(i) for i in range(frames)]
