@@ -53,6 +53,12 @@ def tiny_kitti(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return make_kitti_root(tmp_path_factory.mktemp("tiny_kitti"), 6)
 
 
+@pytest.fixture
+def kitti_root_factory():
+    """``make(root, n_frames, seed)``: more tiny roots, for tests that train on several."""
+    return make_kitti_root
+
+
 @pytest.fixture(autouse=True)
 def one_torch_thread():
     """One intra-op thread: on a shared 2-core machine, torch's thread pool fighting other

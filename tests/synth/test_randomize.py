@@ -74,5 +74,5 @@ def test_clutter_never_covers_a_labelled_box() -> None:
 
 
 def test_level_out_of_range_is_refused(tmp_path) -> None:
-    with pytest.raises(RoadsightError, match="--randomize must be 0..3"):
+    with pytest.raises(RoadsightError, match=r"--randomize must be 0\.\.3"):
         write_object_set(tmp_path / "bad", 1, 0, SMALL, randomize=4)

@@ -59,6 +59,25 @@ def _detector_eval(report: Report, outcome: StageOutcome) -> None:
         report.image(plot, alt=f"precision-recall curve {Path(plot).stem}")
     for sample in summary["samples"]:
         report.image(sample, alt=f"detections on {Path(sample).stem}")
+    _detector_real(report, summary.get("real"))
+
+
+def _detector_real(report: Report, real: dict | None) -> None:
+    """The same detector on real KITTI frames: the gap the synthetic world leaves."""
+    report.heading("Still-image detector on real KITTI frames")
+    if not real:
+        report.text("No real KITTI frames found (set ROADSIGHT_REAL_KITTI to labelled KITTI "
+                    "object roots to score them).", note=True)
+        return
+    counts = "; ".join(f"{name} {'/'.join(map(str, n))}" for name, n in real["n_gt"].items())
+    report.text(f"{real['frames']} real KITTI frames ({', '.join(real['roots'])}), never "
+                f"trained on, pooled into one evaluation. Objects per cell (Easy/Moderate/"
+                f"Hard): {counts}; with n objects in a cell AP|R40 is at most 100(n-1)/40 "
+                "for n <= 40. A detector trained on the synthetic world alone finds little "
+                "here; `roadsight detect train --config kitti-fewshot-cpu --data ROOT` adds "
+                "a few labelled real frames (README, \"Real frames\").")
+    report.table(AP_HEADER, real["rows"], caption="AP in percent on real frames")
+    report.image(real["sample"], alt="detections on a real KITTI frame (score >= 0.3)")
 
 
 def _synth_object(report: Report, outcome: StageOutcome) -> None:

@@ -61,6 +61,7 @@ def evaluate_detector(folder: Path, kitti_root: Path, checkpoint: Path) -> dict[
         save_png(path, drawn)
         samples.append(str(path))
 
+    real = real_frames_eval(folder / "real", predictor)
     onnx_path = export_onnx(predictor.model, _model_config(checkpoint), folder / "model.onnx")
     onnx = OnnxPredictor(onnx_path)
     onnx_timing = Timing()
@@ -72,8 +73,59 @@ def evaluate_detector(folder: Path, kitti_root: Path, checkpoint: Path) -> dict[
         "fps_torch": timing.summary()["fps"], "fps_onnx": onnx_timing.summary()["fps"],
         "onnx_map_r40": onnx_result.map_r40, "map_r40": result.map_r40,
         "parity": parity, "parameters_m": parameter_count(predictor.model) / 1e6,
-        "size_mb": size_mb(predictor.model),
+        "size_mb": size_mb(predictor.model), "real": real,
     }
+
+
+def real_kitti_roots() -> list[Path]:
+    """Real labelled KITTI object roots to score the detector on: ``$ROADSIGHT_REAL_KITTI``
+    (paths joined by ``os.pathsep``), else the project's shared samples next to the checkout
+    (``../shared/data/kitti_object`` and ``kitti_object_val``); only those with labels."""
+    import os
+
+    listed = os.environ.get("ROADSIGHT_REAL_KITTI")
+    shared = Path.cwd().parent / "shared" / "data"
+    roots = ([Path(p) for p in listed.split(os.pathsep) if p] if listed is not None
+             else [shared / "kitti_object", shared / "kitti_object_val"])
+    return [root for root in roots if (root / "training" / "label_2").is_dir()]
+
+
+def real_frames_eval(folder: Path, predictor) -> dict[str, Any] | None:
+    """The detector on real KITTI frames (every frame of :func:`real_kitti_roots`, pooled
+    into one evaluation), and one real frame drawn with its detections. None without any."""
+    from roadsight.datasets.detection import DetectionFrames
+    from roadsight.detect.draw import draw_detections, save_png
+    from roadsight.detect.evaluate import predict_frames
+    from roadsight.metrics.kitti_object import evaluate_arrays
+
+    roots = real_kitti_roots()
+    if not roots:
+        return None
+    width, height = predictor.input_size[1], predictor.input_size[0]
+    gt, results, best = [], [], (-1, None, None)
+    for root in roots:
+        frames = DetectionFrames(root, predictor.classes, [width, height], split="all")
+        rows = predict_frames(predictor, frames)
+        for i, row in enumerate(rows):
+            labels = frames.labels(i)
+            gt.append(labels)
+            results.append(row)
+            cars = int((labels.type == "Car").sum())
+            if cars > best[0]:  # the frame with the most cars shows the most
+                best = (cars, frames, i)
+    classes = tuple(c for c in predictor.classes if c in ("Car", "Pedestrian", "Cyclist"))
+    result = evaluate_arrays(gt, results, classes=classes)
+    kitti_json = result.to_json_dict()
+    atomic_write_text(folder / "kitti_eval.json", json.dumps(kitti_json, indent=1))
+    _, frames, i = best
+    image = frames.image(i)
+    sample = folder / f"real_{frames.frame_ids[i]}.png"
+    sample.parent.mkdir(parents=True, exist_ok=True)
+    save_png(sample, draw_detections(image, predictor([image])[0], predictor.classes, 0.3))
+    return {"roots": [str(r) for r in roots], "frames": len(gt), "rows": ap_rows(kitti_json),
+            "n_gt": {name: [cells[d]["n_gt"] for d in ("easy", "moderate", "hard")]
+                     for name, cells in kitti_json["classes"].items()},
+            "sample": str(sample)}
 
 
 def _model_config(checkpoint: Path) -> dict[str, Any]:

@@ -132,7 +132,7 @@ def randomize_image(image: np.ndarray, labels: ObjectLabels, level: int,
     lin += rng.normal(0, rng.uniform(0, 8) / 255, lin.shape).astype(np.float32)
     out = np.clip(lin * 255 + 0.5, 0, 255).astype(np.uint8)
     if rng.random() < 0.7:
-        ok, data = cv2.imencode(".jpg", out[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY,
+        _, data = cv2.imencode(".jpg", out[..., ::-1], [cv2.IMWRITE_JPEG_QUALITY,
                                                          int(rng.integers(20, 96))])
         out = cv2.imdecode(data, cv2.IMREAD_COLOR)[..., ::-1].copy()
     return out

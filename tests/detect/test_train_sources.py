@@ -1,0 +1,63 @@
+"""Training on several roots (``--data`` repeated, ``--mix``), one without split files, and on
+synthetic frames a config names (rendered and pretrained once, then taken from the cache)."""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+
+import pytest
+
+from roadsight.core.checkpoint import load_checkpoint
+from roadsight.core.config import apply_overrides
+from roadsight.detect.config import DetectConfig
+from roadsight.detect.train import train, training_roots
+
+TINY_RUN = ["loop.steps=2", "loop.log_every=1", "loop.checkpoint_every=2", "loop.eval_every=0",
+            "optim.batch_size=4", "data.val_max_frames=2"]
+
+
+def test_two_roots_one_without_split_files(tiny_kitti, tiny_config, tmp_path,
+                                           kitti_root_factory) -> None:
+    bare = kitti_root_factory(tmp_path / "bare", 3, seed=4)
+    shutil.rmtree(bare / "ImageSets")
+    config = apply_overrides(dataclasses.replace(DetectConfig(), model=tiny_config()),
+                             [*TINY_RUN, "data.mix=[3,1]"])
+    result, _ = train(config, [tiny_kitti, bare], tmp_path / "run", progress=False)
+    saved = load_checkpoint(result.last_path, "detect")["config"]
+    assert saved["data"]["mix"] == [3, 1] and result.step == 2
+
+
+def test_synthetic_data_is_rendered_and_pretrained_once(tiny_kitti, tiny_config, tmp_path,
+                                                        monkeypatch, kitti_root_factory) -> None:
+    import roadsight.synth.object_set as object_set
+
+    monkeypatch.setenv("ROADSIGHT_CACHE", str(tmp_path / "cache"))
+    config = apply_overrides(dataclasses.replace(DetectConfig(), model=tiny_config()), [
+        *TINY_RUN, "data.synthetic={frames: 3, seed: 1, randomize: 1, width: 192, height: 96, "
+                   "share: 0.5, pretrain_steps: 1}"])
+    roots, weights = training_roots(config, [tiny_kitti], progress=False)
+    assert roots[1] == tiny_kitti and weights.tolist() == [0.5, 0.5]
+    assert "3f-seed1-rand1-192x96" in roots[0].name
+    assert len(list((roots[0] / "training" / "image_2").glob("*.png"))) == 3
+    train(config, [tiny_kitti], tmp_path / "one", progress=False)
+    pretrained = list((tmp_path / "cache").glob("pretrain-*/checkpoints/last.pt"))
+    assert len(pretrained) == 1 and load_checkpoint(pretrained[0])["step"] == 1
+
+    def no_render(*args, **kwargs):
+        raise AssertionError("rendered again")
+
+    monkeypatch.setattr(object_set, "write_object_set", no_render)
+    before = pretrained[0].stat().st_mtime_ns
+    other = kitti_root_factory(tmp_path / "other", 3, seed=9)
+    train(config, [other], tmp_path / "two", progress=False)  # another real root: same cache
+    assert pretrained[0].stat().st_mtime_ns == before
+
+
+def test_share_of_one_is_refused(tiny_kitti, tiny_config) -> None:
+    from roadsight.core.errors import ConfigError
+
+    config = apply_overrides(dataclasses.replace(DetectConfig(), model=tiny_config()),
+                             ["data.synthetic={share: 1.0}"])
+    with pytest.raises(ConfigError, match="share"):
+        training_roots(config, [tiny_kitti])
