@@ -25,7 +25,7 @@ def _root(path, ids, cars):
 class FirstCar:
     """A predictor that finds exactly the first car of every frame (x 10..40)."""
 
-    classes = ["Car", "Pedestrian", "Cyclist"]
+    classes = ("Car", "Pedestrian", "Cyclist")
     input_size = (48, 96)
 
     def __call__(self, images):
