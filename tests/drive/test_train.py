@@ -151,9 +151,48 @@ def test_compare_writes_one_row_per_architecture(tiny_log: Path, tmp_path: Path)
     table = json.loads((tmp_path / "table.json").read_text())
     assert [r["architecture"] for r in table] == ["Base CNN", "L2 Fb Skip PRE"]
     assert table[0]["doc_mae"] == 0.036
-    assert "always-0 predictor" in (tmp_path / "table.txt").read_text()
+    text = (tmp_path / "table.txt").read_text()
+    assert "always 0" in text and "train median" in text and "MAE/zero" in text
 
 
 def test_split_keeps_test_block_after_training_block(tiny_log: Path) -> None:
     train_log, _, test_log = time_split(read_driving_log(tiny_log), 0.0, 0.2)
     assert len(train_log) == 48 and len(test_log) == 12
+
+
+def test_compare_folds_and_recordings_protocols(tiny_log: Path, tmp_path: Path,
+                                                write_bar_log, capsys) -> None:
+    common = ["--steps", "2", "--quiet", "--rows", "Base CNN,PilotNet", "--set",
+              "sequences.frames=5", "--set", "model.hidden=8"]
+    with pytest.raises(SystemExit) as stop:
+        main(["drive", "compare", "--data", str(tiny_log), "--folds", "3", "--gap", "0.5",
+              "--out", str(tmp_path / "f"), *common])
+    assert stop.value.code == 0
+    table = json.loads((tmp_path / "f/table.json").read_text())
+    assert [r["architecture"] for r in table] == ["Base CNN", "PilotNet"]
+    assert [len(r["splits"]) for r in table] == [3, 3]
+    assert sum(s["frames"] for s in table[0]["splits"]) == 60  # every row tested once
+    # Baselines on the same rows for every model: the same always-0 MAE per split.
+    assert [s["zero_steering"]["mae"] for s in table[0]["splits"]] == \
+        [s["zero_steering"]["mae"] for s in table[1]["splits"]]
+    text = (tmp_path / "f/table.txt").read_text()
+    assert "per split" in text and "fold 3/3" in text
+    other = write_bar_log(tmp_path / "other", 30)
+    with pytest.raises(SystemExit) as stop:
+        main(["drive", "compare", "--data", str(tiny_log), "--data", str(tiny_log),
+              "--test", str(other), "--out", str(tmp_path / "r"), *common])
+    assert stop.value.code == 0
+    table = json.loads((tmp_path / "r/table.json").read_text())
+    assert [s["frames"] for s in table[0]["splits"]] == [30]
+    with pytest.raises(SystemExit) as stop:
+        main(["drive", "compare", "--data", str(tiny_log), "--protocol", "random-frames",
+              "--test", "0.25", "--out", str(tmp_path / "x"), *common])
+    assert stop.value.code == 0
+    table = json.loads((tmp_path / "x/table.json").read_text())
+    assert table[0]["splits"][0]["frames"] == 15
+    capsys.readouterr()
+    with pytest.raises(SystemExit) as stop:
+        main(["drive", "compare", "--data", str(tiny_log), "--folds", "3", "--protocol",
+              "random-frames", "--out", str(tmp_path / "y"), *common])
+    assert stop.value.code == 2
+    assert "--folds is its own protocol" in capsys.readouterr().err

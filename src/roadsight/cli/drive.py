@@ -53,16 +53,37 @@ def _config(config_path: str | None, overrides: tuple[str, ...], **fields):
         loop = dataclasses.replace(loop, steps=fields["steps"])
     config = dataclasses.replace(
         config, model=dataclasses.replace(model, backbone=backbone), loop=loop,
-        **{k: fields[k] for k in ("data", "seed", "device", "test", "val", "threads") if
-           fields.get(k) is not None},
+        **{k: fields[k] for k in ("data", "seed", "device", "test", "val", "threads",
+                                  "smooth_steering") if fields.get(k) is not None},
         skip_missing=fields.get("skip_missing") or config.skip_missing)
     return apply_overrides(config, list(overrides))
 
 
-def _common_train_options(function):
+def _notes(notes) -> None:
+    """Each note once, on stderr (they are advice, not results)."""
+    for note in notes:
+        click.echo(f"note: {note}", err=True)
+
+
+def _common_train_options(function, compare: bool = False):
+    if compare:
+        data_options = [
+            click.option("--data", "data", multiple=True, type=click.Path(exists=True),
+                         help="driving_log.csv, interpolated.csv, or a folder holding one; "
+                         "repeat to train on several recordings (then test on --test LOG)."),
+            click.option("--test", "test", multiple=True, help="A share of rows held out "
+                         "at the end (e.g. 0.2), or LOG.csv to test on (repeatable: one "
+                         "result row per recording)."),
+        ]
+    else:
+        data_options = [
+            click.option("--data", type=click.Path(exists=True), help="driving_log.csv, "
+                         "interpolated.csv, or a folder holding one."),
+            click.option("--test", type=SPLIT_SHARE,
+                         help="Last fraction of rows held out for testing."),
+        ]
     options = [
-        click.option("--data", type=click.Path(exists=True), help="driving_log.csv, "
-                     "interpolated.csv, or a folder holding one."),
+        *data_options,
         click.option("--config", "config_path", type=click.Path(exists=True, dir_okay=False),
                      help="YAML preset (e.g. configs/drive/sim.yaml); options below override it."),
         click.option("--backbone", type=click.Choice(["sim", "vgg16", "pilotnet"]),
@@ -71,10 +92,11 @@ def _common_train_options(function):
         click.option("--weights", help="vgg16 only: 'imagenet' or a state-dict PATH."),
         click.option("--steps", type=COUNT, help="Optimizer steps (one N x M batch each)."),
         click.option("--seed", type=int, help="Seed for init, sampling and augmentation."),
-        click.option("--test", type=SPLIT_SHARE,
-                     help="Last fraction of rows held out for testing."),
         click.option("--val", type=SPLIT_SHARE, help="Fraction before the test block for "
                      "validation (best.pt by validation MAE)."),
+        click.option("--smooth-steering", "smooth_steering", type=click.FloatRange(min=0),
+                     metavar="SECONDS", help="Train on steering labels averaged over this "
+                     "window (keyboard-driven logs are spikes of key presses); 0 = off."),
         click.option("--device", help="cpu, cuda, cuda:1 or auto."),
         click.option("--threads", type=COUNT, help="torch CPU threads (1 is fastest for the "
                      "simulator CNN on a shared machine)."),
@@ -89,6 +111,10 @@ def _common_train_options(function):
     return function
 
 
+def _compare_options(function):
+    return _common_train_options(function, compare=True)
+
+
 @group.command(context_settings=CONTEXT)
 @_common_train_options
 @click.option("--arch", help="base, l1, l2, l2fb, l2fbskip, or a Table 5.1 row such as "
@@ -99,33 +125,51 @@ def _common_train_options(function):
               "(default runs/drive/<arch>).")
 @click.option("--resume", is_flag=True, help="Continue the run in --out bit for bit.")
 @click.option("--quiet", is_flag=True, help="No progress bar.")
-def train(data, config_path, backbone, weights, steps, seed, test, val, device, threads,
-          skip_missing, overrides, arch, feedback, out, resume, quiet) -> None:
-    """Train one chapter-5 model with truncated BPTT (N x M windows, loss eq. 5.1)."""
+def train(data, test, config_path, backbone, weights, steps, seed, val, smooth_steering, device,
+          threads, skip_missing, overrides, arch, feedback, out, resume, quiet) -> None:
+    """Train one chapter-5 model with truncated BPTT (N x M windows, loss eq. 5.1 or L1)."""
     from roadsight.drive.train import train as run_train
 
     if resume and out and (Path(out) / "config.yaml").is_file() and not config_path:
         config_path = str(Path(out) / "config.yaml")
     config = _config(config_path, overrides, data=data, backbone=backbone, weights=weights,
                      steps=steps, seed=seed, test=test, val=val, device=device,
-                     threads=threads, skip_missing=skip_missing, arch=arch, feedback=feedback)
+                     threads=threads, skip_missing=skip_missing, arch=arch, feedback=feedback,
+                     smooth_steering=smooth_steering)
     name = config.model.arch + (f"-{config.model.feedback}" if config.model.arch in
                                 ("l2fb", "l2fbskip") else "")
     run_dir = Path(out) if out else Path("runs/drive") / name
     result = run_train(config, run_dir, resume=resume, progress=not quiet)
+    _notes(result.notes)
     click.echo(f"run: {run_dir}  (last: {result.fit.last_path})")
     if result.test is not None:
-        s, z = result.test.steering, result.test.zero
-        click.echo(f"test ({result.test.frames} frames, steering in {s.unit}): MAE {s.mae:.4f} "
-                   f"Std {s.std:.4f} RMSE {s.rmse:.4f}  | always-0 MAE {z.mae:.4f}")
+        t = result.test
+        s, z, m = t.steering, t.zero, t.median
+        click.echo(f"test ({t.frames} frames, steering in {s.unit}): MAE {s.mae:.4f} "
+                   f"Std {s.std:.4f} RMSE {s.rmse:.4f} MAE/zero {t.ratio:.3f}  | always-0 MAE "
+                   f"{z.mae:.4f}, training median ({t.median_value:+.3f}) MAE {m.mae:.4f}")
+
+
+def _val_label(config: dict) -> tuple[str, float | None, float | None]:
+    """A checkpoint's Table 5.1 row label and document numbers (PilotNet by its backbone)."""
+    from roadsight.drive.compare import PILOTNET
+    from roadsight.drive.models import TABLE_ROWS
+
+    arch, fb = config["model"]["arch"], config["model"]["feedback"]
+    if config["model"]["backbone"]["name"] == "pilotnet" and arch == "base":
+        return PILOTNET, None, None
+    return next(((r[0], r[3], r[4]) for r in TABLE_ROWS
+                 if r[1] == arch and (r[2] == fb or arch == "l1" or r[2] is None)),
+                (arch, None, None))
 
 
 @group.command(context_settings=CONTEXT)
 @click.option("--model", "models", multiple=True, required=True,
               type=click.Path(exists=True, dir_okay=False),
               help="Checkpoint(s) (.pt); repeat for one table row per model.")
-@click.option("--data", required=True, type=click.Path(exists=True),
-              help="Log to evaluate: driving_log.csv, interpolated.csv or its folder.")
+@click.option("--data", "datas", multiple=True, required=True, type=click.Path(exists=True),
+              help="Log to evaluate: driving_log.csv, interpolated.csv or its folder; repeat "
+              "for one result row per recording.")
 @click.option("--last", type=LAST_SHARE, default=1.0, show_default=True,
               help="Evaluate only the last fraction of rows (0.2 = the default test block).")
 @click.option("--skip-missing", is_flag=True, help="Drop rows whose images are missing.")
@@ -133,38 +177,50 @@ def train(data, config_path, backbone, weights, steps, seed, test, val, device, 
               help="Write the scores as JSON (a list with one entry per model).")
 @click.option("--plot", type=click.Path(file_okay=False),
               help="Folder for predicted-vs-true steering plots (Fig. 5.12), one PNG per model.")
-def val(models, data, last, skip_missing, json_out, plot) -> None:
-    """Open-loop MAE, Std and RMSE (eqs 5.2-5.4) on every frame, feeding back own outputs."""
+def val(models, datas, last, skip_missing, json_out, plot) -> None:
+    """Open-loop MAE, Std and RMSE (eqs 5.2-5.4) on every frame, feeding back own outputs,
+    next to always-0 and the training median on the same rows."""
     from roadsight import load
     from roadsight.core.atomic import atomic_write_text
     from roadsight.core.checkpoint import load_checkpoint
     from roadsight.datasets.steering import FrameStore
-    from roadsight.drive.compare import TableRow, format_table
+    from roadsight.drive.compare import TableRow, format_table, table_json
     from roadsight.drive.evaluate import evaluate_open_loop
-    from roadsight.drive.models import TABLE_ROWS
     from roadsight.formats.udacity import read_steering_log
 
-    log = read_steering_log(data, skip_missing=skip_missing)
-    log = log[round(len(log) * (1 - last)):]
-    rows, payload = [], []
+    logs = []
+    for data in datas:
+        log = read_steering_log(data, skip_missing=skip_missing)
+        log = log[round(len(log) * (1 - last)):]
+        for r, rows in enumerate(log.recordings()):
+            suffix = f" #{r + 1}" if log.n_recordings > 1 else ""
+            logs.append((f"{Path(log.path).parent.name}{suffix}", log[rows]))
+    table = []
     for path in models:
         model = load(path)
         config = load_checkpoint(path, "drive")["config"]
+        stats_file = Path(path).parent.parent / "train_stats.json"
+        median = json.loads(stats_file.read_text())["train_median"] if stats_file.is_file() \
+            else None
         store = FrameStore(tuple(config["sequences"]["frame_size"]), cache=False)
-        result = evaluate_open_loop(model, log, store, progress=True)
-        arch, fb = config["model"]["arch"], config["model"]["feedback"]
-        doc = next(((r[0], r[3], r[4]) for r in TABLE_ROWS
-                    if r[1] == arch and (r[2] == fb or arch == "l1" or r[2] is None)),
-                   (arch, None, None))
-        rows.append(TableRow(f"{doc[0]}", result, doc[1], doc[2]))
-        payload.append({"model": str(path), "architecture": doc[0], **result.to_json_dict()})
+        results = tuple((name, evaluate_open_loop(model, log, store, progress=True,
+                                                  train_median=median)) for name, log in logs)
+        label, doc_mae, doc_std = _val_label(config)
+        table.append(TableRow(label, results, doc_mae, doc_std))
         if plot:
             from roadsight.drive.plots import plot_steering_over_time
 
             plot_steering_over_time(Path(plot) / f"{Path(path).parent.parent.name}.png",
-                                    result, title=f"{doc[0]} ({Path(path).name})")
-    click.echo(format_table(rows))
+                                    results[0][1], title=f"{label} ({Path(path).name})")
+    click.echo(format_table(table))
+    if any(r.result.median is None for r in table):
+        click.echo("training median: not known for a checkpoint without train_stats.json "
+                   "next to its run's config", err=True)
     if json_out:
+        # One recording: its scores also at the top level (the shape of a single result).
+        payload = [{"model": str(p), **row, **(row["splits"][0] if len(row["splits"]) == 1
+                                                else {})}
+                   for p, row in zip(models, table_json(table), strict=True)]
         atomic_write_text(json_out, json.dumps(payload if len(payload) > 1 else payload[0],
                                                indent=2) + "\n")
 
@@ -172,25 +228,60 @@ def val(models, data, last, skip_missing, json_out, plot) -> None:
 group.add_command(val, "eval")
 
 
+def _test_option(values: tuple[str, ...]) -> tuple[float | None, list[str]]:
+    """``--test``: one share of rows, or log paths (never both)."""
+    shares, paths = [], []
+    for value in values:
+        try:
+            shares.append(float(value))
+        except ValueError:
+            if not Path(value).exists():
+                raise ConfigError(f"--test {value}: neither a share of rows nor an existing "
+                                  "log") from None
+            paths.append(value)
+    if (shares and paths) or len(shares) > 1:
+        raise ConfigError("--test takes one share of rows (e.g. 0.2) or test logs, not both")
+    if shares and not 0 < shares[0] < 1:
+        raise ConfigError(f"--test {shares[0]}: a share of rows must be in (0, 1)")
+    return (shares[0] if shares else None), paths
+
+
 @group.command(context_settings=CONTEXT)
-@_common_train_options
+@_compare_options
+@click.option("--folds", type=click.IntRange(min=2), help="Time-block cross-validation: K "
+              "contiguous blocks of one recording, each held out once (mean +- std).")
+@click.option("--gap", "gap_s", type=click.FloatRange(min=0), default=1.0, show_default=True,
+              help="--folds: seconds of training rows removed on each side of the held-out "
+              "block.")
+@click.option("--protocol", type=click.Choice(["time-block", "folds", "recordings",
+                                               "random-frames"]),
+              help="time-block (default: the last --test share), folds (--folds K), "
+              "recordings (--test LOG), random-frames (the leaky random split of --test share).")
+@click.option("--no-pilotnet", is_flag=True, help="Leave out the PilotNet peer row.")
 @click.option("--out", type=click.Path(file_okay=False), default="runs/drive/compare",
-              show_default=True, help="Folder for the seven runs and table.txt / table.json.")
-@click.option("--rows", help="Comma-separated subset of rows, e.g. 'Base CNN,L2 Fb Skip GT'.")
+              show_default=True, help="Folder for the runs and table.txt / table.json.")
+@click.option("--rows", help="Comma-separated subset of rows, e.g. 'Base CNN,PilotNet'.")
 @click.option("--quiet", is_flag=True, help="No progress bars.")
-def compare(data, config_path, backbone, weights, steps, seed, test, val, device, threads,
-            skip_missing, overrides, out, rows, quiet) -> None:
-    """Train and score all seven rows of Table 5.1 with the same budget, seed and test block."""
+def compare(data, test, config_path, backbone, weights, steps, seed, val, smooth_steering, device,
+            threads, skip_missing, overrides, folds, gap_s, protocol, no_pilotnet, out, rows,
+            quiet) -> None:
+    """Train and score all seven rows of Table 5.1 and PilotNet with the same budget, seed and
+    splits, next to always-0 and the training median on the same rows."""
     from roadsight.drive.compare import compare as run_compare
     from roadsight.drive.compare import format_table
+    from roadsight.drive.protocols import splits_for
 
-    config = _config(config_path, overrides, data=data, backbone=backbone, weights=weights,
-                     steps=steps, seed=seed, test=test, val=val, device=device,
-                     threads=threads, skip_missing=skip_missing)
-    if not config.test:
-        raise RoadsightError("compare needs a held-out block: --test must be > 0")
+    share, test_logs = _test_option(test)
+    config = _config(config_path, overrides, data=data[0] if data else None, backbone=backbone,
+                     weights=weights, steps=steps, seed=seed, test=share, val=val,
+                     device=device, threads=threads, skip_missing=skip_missing,
+                     smooth_steering=smooth_steering)
+    splits = splits_for(config, list(data), test_logs, protocol, folds, gap_s)
     chosen = [r.strip() for r in rows.split(",")] if rows else None
-    table = run_compare(config, out, chosen, progress=not quiet)
+    notes: list[str] = []
+    table = run_compare(config, out, chosen, progress=not quiet, splits=splits,
+                        pilotnet=not no_pilotnet, notes=notes)
+    _notes(notes)
     click.echo(format_table(table))
     click.echo(f"written: {Path(out) / 'table.txt'}")
 

@@ -47,6 +47,10 @@ class SequenceConfig:
     frames: int = 10  # M
     frame_size: tuple[int, int] = (40, 80)  # (H, W) frames are resized to before augmenting
     cache: bool = True  # keep decoded frames in memory (a 4000-row log at 40x80: ~115 MB)
+    # Share of windows drawn from "curved" windows (some |steering| >= curve_threshold);
+    # 0 draws every window with the same probability (the data's own balance).
+    curved_share: float = 0.0
+    curve_threshold: float = 0.05
     augment: AugmentConfig = dataclasses.field(default_factory=AugmentConfig)
 
 
@@ -194,11 +198,24 @@ class SteeringSequences:
             raise RoadsightError(f"{log.path}: no recording has {config.frames} consecutive "
                                  f"frames ({len(log)} rows in {log.n_recordings} recordings)")
         self.has_sides = log.left is not None and log.right is not None
+        if not 0 <= config.curved_share <= 1:
+            raise RoadsightError(f"sequences.curved_share={config.curved_share}: a share in "
+                                 "[0, 1]")
+        self.curved, self.straight = self.starts, self.starts
+        if config.curved_share > 0:
+            self.curved, self.straight = split_curved(log, self.starts, config.frames,
+                                                      config.curve_threshold)
 
     def draw(self, step: int) -> tuple[np.ndarray, list[SequenceAugmentation]]:
         """Start rows and augmentations of ``step`` (no image decoding: cheap)."""
         rng = step_rng(self.seed, step)
-        starts = self.starts[rng.integers(0, len(self.starts), self.config.sequences)]
+        n = self.config.sequences
+        starts = self.starts[rng.integers(0, len(self.starts), n)]
+        if self.config.curved_share > 0 and len(self.curved) and len(self.straight):
+            pick_curved = rng.random(n) < self.config.curved_share
+            curved = self.curved[rng.integers(0, len(self.curved), n)]
+            straight = self.straight[rng.integers(0, len(self.straight), n)]
+            starts = np.where(pick_curved, curved, straight)
         augs = [draw_augmentation(rng, self.config.augment, self.has_sides) for _ in starts]
         return starts, augs
 
@@ -219,15 +236,69 @@ class SteeringSequences:
             frames.append(aug.frames(self.store.many(paths), cfg))
             steering.append(aug.steering(self.log.steering[rows], cfg))
             throttle.append(self.log.throttle[rows])
-        throttle_arr = np.stack(throttle)
+        throttle_arr, steering_arr = np.stack(throttle), np.stack(steering)
         mask = np.isfinite(throttle_arr).astype(np.float64)
         return {
             "frames": np.stack(frames),
-            "steering": np.stack(steering),
+            "steering": steering_arr,  # NaN where a protocol hides the label
+            "steering_mask": np.isfinite(steering_arr).astype(np.float64),
             "throttle": np.nan_to_num(throttle_arr, nan=0.0),
             "throttle_mask": mask,
             "start": starts.astype(np.int64),
+            "step": np.int64(step),
         }
+
+
+def split_curved(log: DrivingLog, starts: np.ndarray, length: int, threshold: float
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Window starts with some ``|steering| >= threshold`` in their ``length`` frames, and the
+    others (for ``curved_share`` sampling)."""
+    big = np.nan_to_num(np.abs(log.steering), nan=0.0) >= threshold
+    counts = np.concatenate([[0], np.cumsum(big)])
+    curved = (counts[starts + length] - counts[starts]) > 0
+    return starts[curved], starts[~curved]
+
+
+def looks_keyboard_driven(steering: np.ndarray) -> tuple[bool, float]:
+    """(keyboard?, share of exact zeros): keyboard logs are mostly exact zeros between
+    short key-press ramps; a mouse or joystick log almost never holds exactly 0."""
+    s = np.asarray(steering, dtype=np.float64)
+    s = s[np.isfinite(s)]
+    zeros = float((s == 0).mean()) if len(s) else 0.0
+    return zeros >= 0.5, zeros
+
+
+def row_times(log: DrivingLog) -> np.ndarray:
+    """Seconds of every row: the file-name timestamps, or 0.1 s per row where a log has none
+    (recordings then count as far apart)."""
+    t = np.asarray(log.timestamp, dtype=np.float64)
+    if np.all(np.isfinite(t)):
+        return t
+    return np.arange(len(log)) * 0.1 + log.recording * 1e6
+
+
+def smooth_labels(log: DrivingLog, window_s: float) -> np.ndarray:
+    """Each label averaged over the rows of its recording within ``window_s / 2`` seconds
+    (NaN labels, hidden by a protocol, are left out of the means and stay NaN)."""
+    times, steering = row_times(log), np.asarray(log.steering, dtype=np.float64)
+    out = steering.copy()
+    for rows in log.recordings():
+        t, s = times[rows], steering[rows]
+        lo = np.searchsorted(t, t - window_s / 2, side="left")
+        hi = np.searchsorted(t, t + window_s / 2, side="right")
+        ok = np.isfinite(s)
+        total = np.concatenate([[0.0], np.cumsum(np.where(ok, s, 0.0))])
+        count = np.concatenate([[0], np.cumsum(ok)])
+        n = count[hi] - count[lo]
+        mean = np.divide(total[hi] - total[lo], n, out=np.full(len(s), np.nan), where=n > 0)
+        out[rows] = np.where(ok, mean, np.nan)
+    return out
+
+
+def smooth_steering(log: DrivingLog, seconds: float) -> DrivingLog:
+    """The log with each steering label averaged over ``seconds`` (centred, inside its
+    recording): key-press spikes become the curve's mean steering."""
+    return dataclasses.replace(log, steering=smooth_labels(log, seconds))
 
 
 def load_recording_frames(log: DrivingLog, store: FrameStore, rows: slice | None = None

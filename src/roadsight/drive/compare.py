@@ -1,4 +1,12 @@
-"""Table 5.1: train all seven rows with the same budget and seed, score them on the same block."""
+"""Table 5.1: train all seven rows (and PilotNet) with the same budget and seed on the same
+splits, and score them next to the trivial baselines on exactly the same rows.
+
+A protocol (``drive.protocols``) gives one or more train/test splits; every model is trained
+once per split. The table shows, per model, the MAE as mean +- std over the splits, the ratio
+to always-0 (mean MAE over mean always-0 MAE: below 1 beats steering straight), the MAE against
+labels smoothed over 0.5 s, and one row per split underneath. The baselines (always 0, the
+training median) are scored on the very rows each model was scored on.
+"""
 
 from __future__ import annotations
 
@@ -8,67 +16,175 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 
+import numpy as np
+
 from roadsight.core.atomic import atomic_write_text
+from roadsight.core.errors import RoadsightError
+from roadsight.datasets.steering import FrameStore
 from roadsight.drive.config import DriveConfig
-from roadsight.drive.evaluate import OpenLoopResult
+from roadsight.drive.evaluate import SMOOTH_S, OpenLoopResult
 from roadsight.drive.models import TABLE_ROWS
-from roadsight.drive.train import train
+from roadsight.drive.protocols import Split
+from roadsight.drive.train import load_data, resolve_config, train_on
+from roadsight.metrics.steering import ErrorStats
+
+PILOTNET = "PilotNet"  # NVIDIA PilotNet (Base head on the pilotnet backbone): the peer
 
 
 @dataclass(frozen=True)
 class TableRow:
-    """One architecture's held-out scores next to the document's Table 5.1 numbers."""
+    """One model's held-out scores on every split, next to the document's Table 5.1 numbers."""
 
     label: str
-    result: OpenLoopResult
+    results: tuple[tuple[str, OpenLoopResult], ...]
     doc_mae: float | None = None
     doc_std: float | None = None
 
+    @property
+    def result(self) -> OpenLoopResult:
+        """The first split's result (the only one under the time-block protocol)."""
+        return self.results[0][1]
+
+
+def _mean_std(values: Sequence[float]) -> tuple[float, float]:
+    a = np.asarray(values, dtype=np.float64)
+    return float(a.mean()), float(a.std()) if len(a) > 1 else 0.0
+
+
+def _stats(result: OpenLoopResult, which: str) -> tuple[ErrorStats, ErrorStats | None]:
+    """(stats vs labels, stats vs smoothed labels) of the model or one of its baselines."""
+    if which == "model":
+        return result.steering, result.smoothed
+    if which == "zero":
+        return result.zero, result.zero_smoothed
+    return result.median, None
+
+
+def _line(label: str, results: Sequence[OpenLoopResult], which: str) -> str:
+    raw = [_stats(r, which)[0] for r in results]
+    smooth = [_stats(r, which)[1] for r in results]
+    mae, mae_sd = _mean_std([s.mae for s in raw])
+    zero = float(np.mean([r.zero.mae for r in results]))
+    ratio = mae / zero if zero else float("nan")
+    sm = f"{np.mean([s.mae for s in smooth]):>8.4f}" if all(smooth) else f"{'-':>8}"
+    std = np.mean([s.std for s in raw])
+    bias = np.mean([s.mean_error for s in raw])
+    return (f"{label:<16} {mae:>7.4f} {mae_sd:>7.4f} {ratio:>8.3f} {sm} {std:>7.4f} "
+            f"{bias:>+8.4f}")
+
 
 def format_table(rows: Sequence[TableRow], title: str = "") -> str:
-    """Plain-text table: ours (MAE, Std, RMSE, throttle MAE) | document (MAE, Std)."""
+    """Plain-text table: every model and the baselines on the same rows, then per split."""
     if not rows:
         return "(no rows)"
-    unit = rows[0].result.steering.unit
-    zero = rows[0].result.zero
-    head = f"{'architecture':<16} {'MAE':>7} {'Std':>7} {'RMSE':>7} {'thr MAE':>8} " \
-           f"{'MAE/zero':>8} | {'doc MAE':>7} {'doc Std':>7}"
+    first = rows[0].results
+    unit = first[0][1].steering.unit
+    frames = sum(r.frames for _, r in first)
+    head = (f"{'model':<16} {'MAE':>7} {'+-':>7} {'MAE/zero':>8} {'MAE sm':>8} {'Std':>7} "
+            f"{'bias':>8} | {'doc MAE':>7}")
     lines = [title] if title else []
-    lines += [f"steering in {unit}; {rows[0].result.frames} test frames; always-0 predictor: "
-              f"MAE {zero.mae:.4f}, Std {zero.std:.4f}, RMSE {zero.rmse:.4f}", head,
-              "-" * len(head)]
+    lines += [f"steering in {unit}; {len(first)} split(s), {frames} scored frames; MAE = mean "
+              f"(+- std) over splits; MAE/zero = mean MAE / mean always-0 MAE on the same rows; "
+              f"MAE sm = against labels smoothed over {SMOOTH_S:g} s; bias = mean error",
+              head, "-" * len(head)]
     for row in rows:
-        s, t = row.result.steering, row.result.throttle
-        doc = (f"{row.doc_mae:>7.3f} {row.doc_std:>7.3f}" if row.doc_mae is not None
-               else f"{'':>7} {'':>7}")
-        thr = f"{t.mae:>8.4f}" if t.n else f"{'n/a':>8}"
-        lines.append(f"{row.label:<16} {s.mae:>7.4f} {s.std:>7.4f} {s.rmse:>7.4f} {thr} "
-                     f"{s.mae / zero.mae if zero.mae else float('nan'):>8.3f} | {doc}")
-    lines.append("doc = the document's Table 5.1 (Udacity simulator track 1, 'radians'); "
-                 "different data: compare the ordering, not the values.")
+        doc = f"{row.doc_mae:>7.3f}" if row.doc_mae is not None else f"{'':>7}"
+        lines.append(_line(row.label, [r for _, r in row.results], "model") + f" | {doc}")
+    base_results = [r for _, r in first]
+    lines.append(_line("always 0", base_results, "zero") + " |")
+    if all(r.median is not None for r in base_results):
+        value = np.mean([r.median_value for r in base_results])
+        lines.append(_line(f"train median {value:+.2f}"[:16], base_results, "median") + " |")
+    if len(first) > 1:
+        lines.append("")
+        lines.append("per split: MAE (MAE/zero)")
+        names = [name for name, _ in first]
+        lines.append(f"{'model':<16} " + " ".join(f"{n[:15]:>15}" for n in names))
+        for row in rows:
+            lines.append(f"{row.label:<16} " + " ".join(
+                f"{r.steering.mae:>7.4f} ({r.ratio:.2f})" for _, r in row.results))
+        lines.append(f"{'always 0':<16} " + " ".join(
+            f"{r.zero.mae:>7.4f} ({1:.2f})" for r in base_results))
+        lines.append(f"{'frames':<16} " + " ".join(f"{r.frames:>15d}" for r in base_results))
+    if any(r.doc_mae is not None for r in rows):
+        lines.append("doc = the document's Table 5.1 (Udacity simulator track 1, 'radians'); "
+                     "different data: compare the ordering, not the values.")
     return "\n".join(lines)
 
 
+def table_json(rows: Sequence[TableRow]) -> list[dict]:
+    """Every model's per-split scores (baselines included in each split's entry)."""
+    out = []
+    for row in rows:
+        maes = [r.steering.mae for _, r in row.results]
+        zeros = [r.zero.mae for _, r in row.results]
+        out.append({"architecture": row.label, "doc_mae": row.doc_mae, "doc_std": row.doc_std,
+                    "mae_mean": float(np.mean(maes)), "mae_std": _mean_std(maes)[1],
+                    "zero_mae_mean": float(np.mean(zeros)),
+                    "ratio_to_zero": float(np.mean(maes) / np.mean(zeros)),
+                    "splits": [{"split": name, **r.to_json_dict()}
+                               for name, r in row.results]})
+    return out
+
+
+def model_rows(rows: Sequence[str] | None, pilotnet: bool
+               ) -> list[tuple[str, str, str | None, str | None, float | None, float | None]]:
+    """(label, arch, feedback, backbone or None, doc MAE, doc Std) of the chosen rows."""
+    chosen = [(label, arch, fb, None, mae, std) for label, arch, fb, mae, std in TABLE_ROWS]
+    if pilotnet:
+        chosen.append((PILOTNET, "base", None, "pilotnet", None, None))
+    if rows is None:
+        return chosen
+    known = {c[0] for c in chosen}
+    unknown = [r for r in rows if r not in known]
+    if unknown:
+        raise RoadsightError(f"--rows: unknown {', '.join(unknown)}; choose from "
+                             f"{', '.join(sorted(known))}")
+    return [c for c in chosen if c[0] in rows]
+
+
+def time_block_splits(config: DriveConfig) -> list[Split]:
+    """The default protocol: train on the first rows, test on the last ``config.test``."""
+    train_log, val_log, test_log = load_data(config)
+    if not len(test_log):
+        raise RoadsightError("compare needs a held-out block: --test must be > 0")
+    return [Split(f"last {config.test:.0%}", train_log, test_log, val=val_log)]
+
+
+def _slug(text: str) -> str:
+    return "".join(c if c.isalnum() else "-" for c in text.lower()).strip("-")
+
+
 def compare(base: DriveConfig, out_dir: str | Path, rows: Sequence[str] | None = None,
-            progress: bool = True) -> list[TableRow]:
-    """Train every row of Table 5.1 (or those labelled in ``rows``) and score each on the
-    held-out block; writes ``out_dir/table.txt`` and ``out_dir/table.json``."""
+            progress: bool = True, splits: Sequence[Split] | None = None,
+            pilotnet: bool = True, notes: list[str] | None = None) -> list[TableRow]:
+    """Train every chosen row on every split and score it there; writes
+    ``out_dir/table.txt`` and ``out_dir/table.json``. Without ``splits``, the time-block
+    protocol (``base.test``). What the user should hear once is appended to ``notes``."""
     out_dir = Path(out_dir)
-    table = []
-    for label, arch, feedback, doc_mae, doc_std in TABLE_ROWS:
-        if rows is not None and label not in rows:
-            continue
-        config = dataclasses.replace(base, model=dataclasses.replace(
-            base.model, arch=arch, feedback=feedback))
-        name = label.lower().replace(" ", "-")
-        result = train(config, out_dir / name, progress=progress)
-        if result.test is None:
-            raise ValueError("compare needs a test block (config.test > 0)")
-        table.append(TableRow(label, result.test, doc_mae, doc_std))
+    base = resolve_config(base)
+    splits = list(splits) if splits is not None else time_block_splits(base)
+    store = FrameStore(base.sequences.frame_size, base.sequences.cache)  # decoded once
+    table: list[TableRow] = []
+    notes = notes if notes is not None else []
+    for label, arch, feedback, backbone, doc_mae, doc_std in model_rows(rows, pilotnet):
+        model = dataclasses.replace(base.model, arch=arch, feedback=feedback)
+        if backbone is not None:
+            model = dataclasses.replace(model, backbone=dataclasses.replace(
+                model.backbone, name=backbone, motion=0))
+        config = dataclasses.replace(base, model=model)
+        results = []
+        for split in splits:
+            run_dir = out_dir / _slug(label) / (_slug(split.name) if len(splits) > 1 else "")
+            result = train_on(config, run_dir, split.train, split.val or split.test[:0],
+                              split.test, split.test_rows, store, progress=progress)
+            notes += [n for n in result.notes if n not in notes]
+            results.append((split.name, result.test))
+        table.append(TableRow(label, tuple(results), doc_mae, doc_std))
     text = format_table(table, f"Table 5.1 reproduction: {base.data}, {base.loop.steps} steps, "
-                               f"seed {base.seed}, backbone {base.model.backbone.name}")
-    atomic_write_text(out_dir / "table.txt", text + "\n")
-    atomic_write_text(out_dir / "table.json", json.dumps(
-        [{"architecture": r.label, **r.result.to_json_dict(), "doc_mae": r.doc_mae,
-          "doc_std": r.doc_std} for r in table], indent=2) + "\n")
+                               f"seed {base.seed}, backbone {base.model.backbone.name}, "
+                               f"loss {base.loss}")
+    atomic_write_text(out_dir / "table.txt", text + "\n" + "".join(f"note: {n}\n"
+                                                                    for n in notes))
+    atomic_write_text(out_dir / "table.json", json.dumps(table_json(table), indent=2) + "\n")
     return table

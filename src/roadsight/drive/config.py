@@ -21,6 +21,21 @@ class OptimConfig:
 
 
 @dataclass
+class ExposureConfig:
+    """Exposure-bias cure for GT-feedback models (they drive on their own outputs).
+
+    Scheduled sampling: at training step s of S, each fed-back command is the model's own
+    output with probability ``own_start + (own_end - own_start) * (s - 1) / (S - 1)``, else
+    the ground truth plus Gaussian ``noise`` (std, steering units). PRE models always feed
+    back their own output and ignore this.
+    """
+
+    own_start: float = 0.0
+    own_end: float = 0.0
+    noise: float = 0.0
+
+
+@dataclass
 class DriveConfig:
     """Everything that decides a steering run; defaults train a good simulator model."""
 
@@ -31,7 +46,10 @@ class DriveConfig:
     test: float = 0.2  # last fraction of rows, held out
     device: str = "cpu"
     threads: int | None = None  # torch CPU threads (None: torch's default)
-    loss: str = "mse"  # "mse" = eq. 5.1; "l1" = absolute errors (what MAE rewards)
+    loss: str = "mse"  # "mse" = eq. 5.1; "l1" = absolute errors (what MAE rewards); "huber"
+    huber_delta: float = 0.1  # loss "huber" only: squared below, absolute above
+    smooth_steering: float = 0.0  # seconds: train on labels averaged over this window (0: off)
+    exposure: ExposureConfig = dataclasses.field(default_factory=ExposureConfig)
     sequences: SequenceConfig = dataclasses.field(default_factory=SequenceConfig)
     model: ModelConfig = dataclasses.field(default_factory=ModelConfig)
     optim: OptimConfig = dataclasses.field(default_factory=OptimConfig)

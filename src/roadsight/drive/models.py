@@ -12,7 +12,10 @@ LSTM's output to y_t:
 
 For l2fb / l2fbskip, ``feedback`` chooses y_{t-1} *during training*: the ground truth ("gt")
 or the model's own prediction ("pre", gradients flow through it: full BPTT inside the
-window). Evaluation and live driving always feed back the model's own outputs.
+window). Evaluation and live driving always feed back the model's own outputs: no model sees
+a ground-truth past command at test time. A "gt" model is therefore trained on inputs it never
+gets when driving (exposure bias); scheduled sampling (``own`` in ``forward``) feeds back its
+own output at a growing share of the training steps.
 
 Input: float ``(N, M, 3, H, W)`` RGB in [0, 1] (N sequences, M frames); output
 ``(N, M, 2)`` = steering, throttle. ``step(frame)`` is the streaming form for live use.
@@ -166,20 +169,23 @@ class SteeringModel(nn.Module):
         return self.backbone(torch.cat([frames, seen[earlier]], dim=1))
 
     def forward(self, frames: torch.Tensor, targets: torch.Tensor | None = None,
-                return_hidden: bool = False) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
+                return_hidden: bool = False, own: torch.Tensor | None = None
+                ) -> torch.Tensor | tuple[torch.Tensor, torch.Tensor]:
         """Commands ``(N, M, 2)`` for a batch of sequences, starting from zero state.
 
         ``targets`` ``(N, M, 2)`` are the ground-truth commands, used as y_{t-1} only in
-        training mode with GT feedback. ``return_hidden`` also returns LSTM1's outputs
-        ``(N, M, hidden)`` (for wiring checks).
+        training mode with GT feedback. ``own`` ``(N, M)`` bool (scheduled sampling) marks
+        the steps whose own output is fed back instead of the truth. ``return_hidden`` also
+        returns LSTM1's outputs ``(N, M, hidden)`` (for wiring checks).
         """
         feats = self.features(frames)
         use_gt = self.training and self.feedback == "gt" and targets is not None
-        out, h1s, _ = self.recur(feats, None, None, targets if use_gt else None)
+        out, h1s, _ = self.recur(feats, None, None, targets if use_gt else None,
+                                 own if use_gt else None)
         return (out, h1s) if return_hidden else out
 
     def recur(self, feats: torch.Tensor, y_prev: torch.Tensor | None, state: State | None,
-              teacher: torch.Tensor | None = None
+              teacher: torch.Tensor | None = None, own: torch.Tensor | None = None
               ) -> tuple[torch.Tensor, torch.Tensor, tuple[torch.Tensor, State | None]]:
         """Run the head over ``(N, M, F)`` features from (``y_prev``, ``state``).
 
@@ -217,6 +223,8 @@ class SteeringModel(nn.Module):
             if teacher is not None:
                 # GT feedback: the true commands of t; throttle the model's own where unknown.
                 truth = teacher[:, t]
+                if own is not None:
+                    truth = torch.where(own[:, t, None], torch.nan, truth)
                 y = torch.where(torch.isnan(truth), out.detach(), truth)
         carry_state = (*s1, *s2) if s2 is not None else (*s1,)
         return torch.stack(outs, 1), torch.stack(h1s, 1), (y, carry_state)
@@ -248,19 +256,38 @@ class SteeringModel(nn.Module):
         return float(out[-1, 0]), float(out[-1, 1])
 
 
+LOSSES = ("mse", "l1", "huber")
+
+
 def steering_loss(pred: torch.Tensor, steering: torch.Tensor, throttle: torch.Tensor,
-                  throttle_mask: torch.Tensor, kind: str = "mse") -> dict[str, torch.Tensor]:
+                  throttle_mask: torch.Tensor, kind: str = "mse",
+                  steering_mask: torch.Tensor | None = None, huber_delta: float = 0.1
+                  ) -> dict[str, torch.Tensor]:
     """Eq. 5.1: mean over the N x M frames of squared steering + squared throttle error;
-    the throttle term is masked where the data has no throttle (real road).
+    the throttle term is masked where the data has no throttle (real road), the steering
+    term where ``steering_mask`` is 0 (labels hidden by the random-frames protocol).
 
     ``kind="l1"`` uses absolute errors instead: the loss whose optimum is the conditional
     median, i.e. what the MAE of eq. 5.2 rewards (keyboard-driven logs are mostly exact zeros
     with short spikes, where the squared loss's conditional mean loses to predicting 0).
+    ``"huber"`` is squared below ``huber_delta`` and absolute above.
     """
-    if kind not in ("mse", "l1"):
-        raise ConfigError(f"loss: {kind!r} is not 'mse' (eq. 5.1) or 'l1'")
-    error = (lambda d: d.pow(2)) if kind == "mse" else torch.abs
-    steer_term = error(pred[..., 0] - steering).mean()
+    if kind not in LOSSES:
+        raise ConfigError(f"loss: {kind!r} is not one of {', '.join(LOSSES)} (mse = eq. 5.1)")
+    if kind == "mse":
+        def error(d: torch.Tensor) -> torch.Tensor:
+            return d.pow(2)
+    elif kind == "l1":
+        error = torch.abs
+    else:
+        def error(d: torch.Tensor) -> torch.Tensor:
+            return torch.nn.functional.huber_loss(d, torch.zeros_like(d), reduction="none",
+                                                  delta=huber_delta)
+    if steering_mask is None:
+        steer_term = error(pred[..., 0] - steering).mean()
+    else:
+        diff = torch.where(steering_mask > 0, pred[..., 0] - steering.nan_to_num(0.0), 0.0)
+        steer_term = (error(diff) * steering_mask).sum() / steering_mask.sum().clamp(min=1)
     throttle_term = (error(pred[..., 1] - throttle) * throttle_mask).mean()
     return {"loss": steer_term + throttle_term, "steering": steer_term, "throttle": throttle_term}
 

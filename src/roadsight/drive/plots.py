@@ -26,7 +26,7 @@ def plot_steering_over_time(path: str | Path, result: OpenLoopResult, title: str
     import matplotlib.pyplot as plt
 
     figure, axis = plt.subplots(figsize=(10, 3.2))
-    frames = np.arange(result.frames)
+    frames = np.arange(len(result.predicted))
     axis.plot(frames, result.truth[:, 0], lw=0.8, color="0.4", label="ground truth")
     axis.plot(frames, result.predicted[:, 0], lw=1.0, color="tab:red",
               label=f"predicted (MAE {result.steering.mae:.3f})")
