@@ -212,3 +212,28 @@ def test_motion_input_streams_like_the_training_window(arch: str) -> None:
 def test_motion_is_a_simulator_cnn_option() -> None:
     with pytest.raises(RoadsightError, match="sim-backbone"):
         build_backbone(BackboneConfig(name="pilotnet", motion=2))
+
+
+@pytest.mark.parametrize("moved", [2, -3])
+def test_correlation_layer_measures_the_sideways_shift_between_frames(moved: int) -> None:
+    from roadsight.drive.backbones import SimulatorCNN
+
+    net = SimulatorCNN(BackboneConfig(motion=1, correlation=4))
+    earlier = torch.rand(1, 3, 40, 80)
+    current = torch.roll(earlier, moved, dims=-1)  # content moved sideways by `moved` px
+    costs = net.shift_costs(torch.cat([current, earlier], 1))[0]
+    assert int(costs[:9].argmin()) - 4 == moved  # the cost curve's minimum is the shift
+    shift = float(costs[9] - costs[10])
+    assert shift == pytest.approx(moved, abs=0.3)
+    with pytest.raises(RoadsightError, match="motion"):
+        SimulatorCNN(BackboneConfig(correlation=4))
+
+
+def test_correlation_streams_like_the_training_window() -> None:
+    torch.manual_seed(0)
+    model = build_model(ModelConfig(arch="l2fbskip", hidden=8, frame_size=(H, W),
+                                    backbone=BackboneConfig(motion=1, correlation=3))).eval()
+    uint8 = (frames(4)[0].permute(0, 2, 3, 1) * 255).round().to(torch.uint8).numpy()
+    batch = model(frames_to_tensor(uint8)[None])[0]
+    streamed = torch.tensor([model.step(frame) for frame in uint8])
+    torch.testing.assert_close(streamed, batch, rtol=1e-5, atol=1e-5)

@@ -196,3 +196,14 @@ def test_compare_folds_and_recordings_protocols(tiny_log: Path, tmp_path: Path,
               "random-frames", "--out", str(tmp_path / "y"), *common])
     assert stop.value.code == 2
     assert "--folds is its own protocol" in capsys.readouterr().err
+
+
+def test_compare_jobs_give_the_same_table(tiny_log: Path, tmp_path: Path) -> None:
+    common = ["--data", str(tiny_log), "--folds", "2", "--steps", "2", "--quiet", "--rows",
+              "Base CNN,L2 Fb GT", "--set", "sequences.frames=5", "--set", "model.hidden=8"]
+    for jobs in ("1", "2"):
+        with pytest.raises(SystemExit) as stop:
+            main(["drive", "compare", *common, "--jobs", jobs, "--out", str(tmp_path / jobs)])
+        assert stop.value.code == 0
+    one, two = (json.loads((tmp_path / j / "table.json").read_text()) for j in ("1", "2"))
+    assert [r["mae_mean"] for r in one] == [r["mae_mean"] for r in two]

@@ -30,10 +30,10 @@ def _config(config_path: str | None, overrides: tuple[str, ...], **fields):
     import dataclasses
 
     from roadsight.core.config import apply_overrides, load_config
-    from roadsight.drive.config import DriveConfig
+    from roadsight.drive.config import SIM_PRESET, DriveConfig
     from roadsight.drive.models import FEEDBACK_ARCHS, parse_arch
 
-    config = load_config(DriveConfig, config_path) if config_path else DriveConfig()
+    config = load_config(DriveConfig, config_path or SIM_PRESET)
     model, backbone, loop = config.model, config.model.backbone, config.loop
     if fields.get("arch"):
         arch, feedback = parse_arch(fields["arch"])
@@ -85,7 +85,8 @@ def _common_train_options(function, compare: bool = False):
     options = [
         *data_options,
         click.option("--config", "config_path", type=click.Path(exists=True, dir_okay=False),
-                     help="YAML preset (e.g. configs/drive/sim.yaml); options below override it."),
+                     help="YAML preset (default: configs/drive/sim.yaml, the simulator recipe); "
+                     "options below override it."),
         click.option("--backbone", type=click.Choice(["sim", "vgg16", "pilotnet"]),
                      help="Feature extractor: the document's simulator CNN, frozen VGG16 fc1, "
                      "or NVIDIA PilotNet."),
@@ -141,7 +142,11 @@ def train(data, test, config_path, backbone, weights, steps, seed, val, smooth_s
     run_dir = Path(out) if out else Path("runs/drive") / name
     result = run_train(config, run_dir, resume=resume, progress=not quiet)
     _notes(result.notes)
-    click.echo(f"run: {run_dir}  (last: {result.fit.last_path})")
+    from roadsight.drive.memory import peak_rss_mb
+
+    peak = peak_rss_mb()
+    click.echo(f"run: {run_dir}  (last: {result.fit.last_path})"
+               + (f"  peak memory {peak / 1024:.2f} GB" if peak else ""))
     if result.test is not None:
         t = result.test
         s, z, m = t.steering, t.zero, t.median
@@ -258,13 +263,15 @@ def _test_option(values: tuple[str, ...]) -> tuple[float | None, list[str]]:
               help="time-block (default: the last --test share), folds (--folds K), "
               "recordings (--test LOG), random-frames (the leaky random split of --test share).")
 @click.option("--no-pilotnet", is_flag=True, help="Leave out the PilotNet peer row.")
+@click.option("--jobs", type=COUNT, default=1, show_default=True,
+              help="Train this many (model, split) pairs at once, one process each.")
 @click.option("--out", type=click.Path(file_okay=False), default="runs/drive/compare",
               show_default=True, help="Folder for the runs and table.txt / table.json.")
 @click.option("--rows", help="Comma-separated subset of rows, e.g. 'Base CNN,PilotNet'.")
 @click.option("--quiet", is_flag=True, help="No progress bars.")
 def compare(data, test, config_path, backbone, weights, steps, seed, val, smooth_steering, device,
-            threads, skip_missing, overrides, folds, gap_s, protocol, no_pilotnet, out, rows,
-            quiet) -> None:
+            threads, skip_missing, overrides, folds, gap_s, protocol, no_pilotnet, jobs, out,
+            rows, quiet) -> None:
     """Train and score all seven rows of Table 5.1 and PilotNet with the same budget, seed and
     splits, next to always-0 and the training median on the same rows."""
     from roadsight.drive.compare import compare as run_compare
@@ -280,7 +287,7 @@ def compare(data, test, config_path, backbone, weights, steps, seed, val, smooth
     chosen = [r.strip() for r in rows.split(",")] if rows else None
     notes: list[str] = []
     table = run_compare(config, out, chosen, progress=not quiet, splits=splits,
-                        pilotnet=not no_pilotnet, notes=notes)
+                        pilotnet=not no_pilotnet, notes=notes, jobs=jobs)
     _notes(notes)
     click.echo(format_table(table))
     click.echo(f"written: {Path(out) / 'table.txt'}")

@@ -25,6 +25,7 @@ from torch import nn
 from roadsight.core.errors import RoadsightError
 
 BACKBONES = ("sim", "vgg16", "pilotnet")
+YAW_FEATURES = 16  # outputs of the correlation layer's MLP
 VGG16_FILE = "vgg16-397923af.pth"  # torchvision's IMAGENET1K_V1 file name in the torch cache
 
 
@@ -49,6 +50,15 @@ class BackboneConfig:
     # speedometer (a state a driver reads, and the only view of speed in one frame) next to
     # the steering indicator (the label itself, which must stay hidden).
     bar_window: tuple[float, float] | None = None
+    # Simulator CNN with motion only: > 0 adds a 1-D horizontal correlation layer (FlowNet's
+    # idea, one row band): the cost of shifting the earlier frame by -S..S pixels (of the
+    # frame as given, e.g. 80 wide) onto the current one, over the rows ``correlation_band``
+    # (fractions of the height: distant scenery, which moves sideways only when the car
+    # turns). Its minimum is the yaw between the frames, i.e. the steering being applied:
+    # on the lake log that shift correlates -0.89 with the previous label, and a 50-NN median
+    # on two consecutive shifts (40x80 frames) scores 0.26x always-0's MAE on the last 20 %.
+    correlation: int = 0
+    correlation_band: tuple[float, float] = (0.25, 0.44)
 
 
 class _Cropped(nn.Module):
@@ -96,8 +106,17 @@ class SimulatorCNN(_Cropped):
                                  "multiples of 4 (two 2x2 poolings)")
         if config.motion < 0:
             raise RoadsightError(f"motion={config.motion}: frames back, 0 for a single frame")
+        if config.correlation and not config.motion:
+            raise RoadsightError("correlation compares a frame with an earlier one: set "
+                                 "motion >= 1 too")
+        band = config.correlation_band
+        if config.correlation < 0 or not 0 <= band[0] < band[1] <= 1:
+            raise RoadsightError(f"correlation={config.correlation} must be >= 0 and "
+                                 f"correlation_band={band} fractions 0 <= a < b <= 1")
         super().__init__(config, (h, w))
         self.motion = config.motion
+        self.correlation = config.correlation
+        self.band = tuple(band)
         channels = 6 if config.motion else 3
         self.body = nn.Sequential(
             nn.Conv2d(channels, 8, 3, padding=1), nn.ReLU(), nn.MaxPool2d(2),  # (B, 8, 8, 16)
@@ -105,10 +124,37 @@ class SimulatorCNN(_Cropped):
             nn.Dropout(config.dropout), nn.Flatten(),
             nn.Linear(8 * (h // 4) * (w // 4), config.features),
         )
+        # Correlation features (2S+1 normalized costs, the soft-argmin shift split by sign)
+        # through a small MLP: the steering is a dead-zone function of the shift (0 for small
+        # drifts, a key press for large ones), which the Base head (ReLU, linear) alone cannot
+        # form from a linear shift.
         self.out_features = config.features
+        if config.correlation:
+            self.yaw = nn.Sequential(nn.Linear(2 * config.correlation + 3, 32), nn.ReLU(),
+                                     nn.Linear(32, YAW_FEATURES), nn.ReLU())
+            self.out_features += YAW_FEATURES
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
-        return self.body(self.crop_resize(x) - 0.5)
+        features = self.body(self.crop_resize(x) - 0.5)
+        if not self.correlation:
+            return features
+        return torch.cat([features, self.yaw(self.shift_costs(x))], 1)
+
+    def shift_costs(self, x: torch.Tensor) -> torch.Tensor:
+        """``(B, 6, H, W)`` (current, earlier frame) -> ``(B, 2S+3)`` yaw features."""
+        h, w, s = x.shape[-2], x.shape[-1], self.correlation
+        if w <= 2 * s:
+            raise RoadsightError(f"correlation={s}: frames {w} px wide are too narrow")
+        a, b = round(h * self.band[0]), max(round(h * self.band[0]) + 1, round(h * self.band[1]))
+        current, earlier = x[:, :3, a:b].mean(1), x[:, 3:6, a:b].mean(1)
+        reference = earlier[..., s:w - s]
+        costs = torch.stack([(current[..., s + d:w - s + d] - reference).abs().mean((-1, -2))
+                             for d in range(-s, s + 1)], 1)
+        costs = costs - costs.min(1, keepdim=True).values
+        costs = costs / (costs.mean(1, keepdim=True) + 1e-6)
+        offsets = torch.arange(-s, s + 1, dtype=x.dtype, device=x.device)
+        shift = (torch.softmax(-4.0 * costs, 1) * offsets).sum(1, keepdim=True)
+        return torch.cat([costs, shift.clamp(min=0), (-shift).clamp(min=0)], 1)
 
 
 class PilotNet(_Cropped):

@@ -155,32 +155,66 @@ def _slug(text: str) -> str:
     return "".join(c if c.isalnum() else "-" for c in text.lower()).strip("-")
 
 
+def _run_one(job: tuple) -> tuple[OpenLoopResult, tuple[str, ...]]:
+    """Train and score one (model, split) pair (in a worker process when ``jobs`` > 1)."""
+    config, run_dir, split, store, progress = job
+    result = train_on(config, run_dir, split.train, split.val or split.test[:0], split.test,
+                      split.test_rows, store, progress=progress)
+    return result.test, result.notes
+
+
+def _fill(store: FrameStore, splits: Sequence[Split]) -> None:
+    """Decode every frame the splits use once, before worker processes fork (they share it)."""
+    for split in splits:
+        for log in (split.train, split.test):
+            for camera in (log.center, log.left or (), log.right or ()):
+                for path in camera:
+                    store(path)
+
+
 def compare(base: DriveConfig, out_dir: str | Path, rows: Sequence[str] | None = None,
             progress: bool = True, splits: Sequence[Split] | None = None,
-            pilotnet: bool = True, notes: list[str] | None = None) -> list[TableRow]:
+            pilotnet: bool = True, notes: list[str] | None = None, jobs: int = 1
+            ) -> list[TableRow]:
     """Train every chosen row on every split and score it there; writes
     ``out_dir/table.txt`` and ``out_dir/table.json``. Without ``splits``, the time-block
-    protocol (``base.test``). What the user should hear once is appended to ``notes``."""
+    protocol (``base.test``). What the user should hear once is appended to ``notes``.
+    ``jobs`` > 1 trains that many (model, split) pairs at once in forked processes (one
+    torch thread each; the results are the same as with one job)."""
     out_dir = Path(out_dir)
     base = resolve_config(base)
     splits = list(splits) if splits is not None else time_block_splits(base)
     store = FrameStore(base.sequences.frame_size, base.sequences.cache)  # decoded once
-    table: list[TableRow] = []
     notes = notes if notes is not None else []
-    for label, arch, feedback, backbone, doc_mae, doc_std in model_rows(rows, pilotnet):
+    chosen = model_rows(rows, pilotnet)
+    work = []
+    for label, arch, feedback, backbone, _, _ in chosen:
         model = dataclasses.replace(base.model, arch=arch, feedback=feedback)
         if backbone is not None:
             model = dataclasses.replace(model, backbone=dataclasses.replace(
-                model.backbone, name=backbone, motion=0))
+                model.backbone, name=backbone, motion=0, correlation=0))
         config = dataclasses.replace(base, model=model)
-        results = []
         for split in splits:
             run_dir = out_dir / _slug(label) / (_slug(split.name) if len(splits) > 1 else "")
-            result = train_on(config, run_dir, split.train, split.val or split.test[:0],
-                              split.test, split.test_rows, store, progress=progress)
-            notes += [n for n in result.notes if n not in notes]
-            results.append((split.name, result.test))
-        table.append(TableRow(label, tuple(results), doc_mae, doc_std))
+            work.append((config, run_dir, split, store, progress and jobs == 1))
+    if jobs > 1:
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor
+
+        if base.sequences.cache:
+            _fill(store, splits)
+        with ProcessPoolExecutor(jobs, mp_context=multiprocessing.get_context("fork")) as pool:
+            done = list(pool.map(_run_one, work))
+    else:
+        done = [_run_one(job) for job in work]
+    table: list[TableRow] = []
+    for i, (label, _, _, _, doc_mae, doc_std) in enumerate(chosen):
+        mine = done[i * len(splits):(i + 1) * len(splits)]
+        for _, said in mine:
+            notes += [n for n in said if n not in notes]
+        table.append(TableRow(label, tuple((split.name, result) for split, (result, _)
+                                           in zip(splits, mine, strict=True)),
+                              doc_mae, doc_std))
     text = format_table(table, f"Table 5.1 reproduction: {base.data}, {base.loop.steps} steps, "
                                f"seed {base.seed}, backbone {base.model.backbone.name}, "
                                f"loss {base.loss}")

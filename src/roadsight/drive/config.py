@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from pathlib import Path
 
 from roadsight.core.trainer import LoopConfig
 from roadsight.datasets.steering import SequenceConfig
 from roadsight.drive.models import ModelConfig
+
+# The default preset of `drive train` / `drive compare` (the recipe for simulator recordings).
+SIM_PRESET = Path(__file__).resolve().parents[1] / "configs" / "drive" / "sim.yaml"
 
 
 @dataclass
