@@ -118,3 +118,14 @@ def test_smoothed_column_averages_over_half_a_second() -> None:
     # +-0.25 s holds 5 frames at 10 fps: the spike spreads over 5 rows of 0.2.
     assert result.zero_smoothed.mae == pytest.approx(5 * 0.2 / 21)
     assert result.zero.mae == pytest.approx(1 / 21)
+
+
+def test_folds_read_the_times_from_udacity_file_names(tmp_path: Path, write_bar_log) -> None:
+    from roadsight.formats.udacity import read_driving_log
+
+    log = read_driving_log(write_bar_log(tmp_path, 60))  # names 0.1 s apart
+    assert np.all(np.isfinite(log.timestamp))
+    for split in fold_splits(log, 3, gap_s=1.0):
+        gaps = np.abs(split.train.timestamp[:, None] - split.test.timestamp[None, :])
+        assert gaps.min() > 1.0
+        assert len(split.train) == 60 - 20 - 10 * (2 if split.name == "fold 2/3" else 1)

@@ -152,7 +152,7 @@ def test_compare_writes_one_row_per_architecture(tiny_log: Path, tmp_path: Path)
     assert [r["architecture"] for r in table] == ["Base CNN", "L2 Fb Skip PRE"]
     assert table[0]["doc_mae"] == 0.036
     text = (tmp_path / "table.txt").read_text()
-    assert "always 0" in text and "train median" in text and "MAE/zero" in text
+    assert "always 0" in text and "train med" in text and "MAE/zero" in text
 
 
 def test_split_keeps_test_block_after_training_block(tiny_log: Path) -> None:

@@ -94,7 +94,7 @@ def format_table(rows: Sequence[TableRow], title: str = "") -> str:
     lines.append(_line("always 0", base_results, "zero") + " |")
     if all(r.median is not None for r in base_results):
         value = np.mean([r.median_value for r in base_results])
-        lines.append(_line(f"train median {value:+.2f}"[:16], base_results, "median") + " |")
+        lines.append(_line(f"train med {value:+.3f}", base_results, "median") + " |")
     if len(first) > 1:
         lines.append("")
         lines.append("per split: MAE (MAE/zero)")
