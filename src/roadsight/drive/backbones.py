@@ -148,8 +148,9 @@ class SimulatorCNN(_Cropped):
         a, b = round(h * self.band[0]), max(round(h * self.band[0]) + 1, round(h * self.band[1]))
         current, earlier = x[:, :3, a:b].mean(1), x[:, 3:6, a:b].mean(1)
         reference = earlier[..., s:w - s]
-        costs = torch.stack([(current[..., s + d:w - s + d] - reference).abs().mean((-1, -2))
-                             for d in range(-s, s + 1)], 1)
+        # (B, rows, 2S+1, W-2S): window d+S is current[..., S+d : W-S+d], one strided view.
+        windows = current.unfold(-1, w - 2 * s, 1)
+        costs = (windows - reference[:, :, None]).abs().mean((-1, 1))
         costs = costs - costs.min(1, keepdim=True).values
         costs = costs / (costs.mean(1, keepdim=True) + 1e-6)
         offsets = torch.arange(-s, s + 1, dtype=x.dtype, device=x.device)

@@ -46,6 +46,17 @@ def bench_drive(backbones: tuple[str, ...] = ("sim", "pilotnet"), repeats: int =
         torch.set_num_threads(previous)
 
 
+def _backbone_config(name: str) -> BackboneConfig:
+    """The shipped default for the simulator CNN (configs/drive/sim.yaml: motion input and the
+    correlation layer); plain defaults for the others."""
+    if name != "sim":
+        return BackboneConfig(name=name, weights=None)
+    from roadsight.core.config import load_config
+    from roadsight.drive.config import SIM_PRESET, DriveConfig
+
+    return load_config(DriveConfig, SIM_PRESET).model.backbone
+
+
 def _bench(backbones: tuple[str, ...], repeats: int, train_steps: int) -> list[SpeedRow]:
     rng = np.random.default_rng(0)
     raw = rng.integers(0, 255, (160, 320, 3), dtype=np.uint8)
@@ -53,7 +64,7 @@ def _bench(backbones: tuple[str, ...], repeats: int, train_steps: int) -> list[S
     for backbone in backbones:
         for label, arch, feedback, *_ in TABLE_ROWS:
             config = ModelConfig(arch=arch, feedback=feedback,
-                                 backbone=BackboneConfig(name=backbone, weights=None))
+                                 backbone=_backbone_config(backbone))
             model = build_model(config).eval()
             sized = rng.integers(0, 255, (*config.frame_size, 3), dtype=np.uint8)
             reps = repeats if backbone != "vgg16" else max(3, repeats // 50)
