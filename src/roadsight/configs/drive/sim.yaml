@@ -66,9 +66,10 @@ optim:
   name: adam
   lr: 0.001
 loop:
-  # 1000 steps (about 25 s per model on a quiet core; the 7 + PilotNet x 5-fold table is 40
-  # runs, about 20 min there). Fewer starve the two-layer rows: L2 scored 1.003x always-0 on
-  # the last fold after 500 steps and 0.527x on the last 20 % after 1000.
+  # 1000 steps: Base CNN trained 1000 steps in 19 s on a quiet core (before the motion and
+  # correlation inputs); the 7 + PilotNet x 5-fold table is 40 runs. Fewer steps starve the
+  # two-layer rows: L2 scored 1.003x always-0 on the last fold after 500 steps and 0.527x on
+  # the last 20 % after 1000.
   steps: 1000
   log_every: 50
   checkpoint_every: 500
