@@ -30,7 +30,9 @@ def steering_table(folder: Path, log: Path, steps: int, seed: int) -> dict[str, 
     config = apply_overrides(DriveConfig(), [
         f"data={log}", f"seed={seed}", f"loop.steps={steps}", "threads=1",
         f"sequences.augment.side_offset={SIDE_OFFSET}"])
-    table = compare(config, folder / "runs", progress=True)
+    # The seven rows only: PilotNet (drive compare's peer row) is ~10x slower per step on CPU
+    # and the demo's time budget is fixed.
+    table = compare(config, folder / "runs", progress=True, pilotnet=False)
     rows = [[r.label, r.result.steering.mae, r.result.steering.std, r.result.steering.rmse,
              r.doc_mae, r.doc_std] for r in table]
     zero = table[0].result.zero
