@@ -47,7 +47,7 @@ def test_train_refuses_counts_sizes_and_rates_out_of_range(log, tmp_path, capsys
 def test_compare_refuses_an_unknown_row_before_training(log, tmp_path, capsys) -> None:
     err = _refused(["drive", "compare", "--data", str(log), "--steps", "1", "--out",
                     str(tmp_path / "cmp"), "--rows", "L2 Fb Skip GT,L3"], capsys)
-    assert "unknown row(s) 'L3'" in err and "Base CNN" in err
+    assert "--rows: unknown L3" in err and "Base CNN" in err and "PilotNet" in err
     assert not (tmp_path / "cmp").exists()
 
 

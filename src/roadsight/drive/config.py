@@ -4,10 +4,14 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass
+from pathlib import Path
 
 from roadsight.core.trainer import LoopConfig
 from roadsight.datasets.steering import SequenceConfig
 from roadsight.drive.models import ModelConfig
+
+# The default preset of `drive train` / `drive compare` (the recipe for simulator recordings).
+SIM_PRESET = Path(__file__).resolve().parents[1] / "configs" / "drive" / "sim.yaml"
 
 
 @dataclass
@@ -21,6 +25,21 @@ class OptimConfig:
 
 
 @dataclass
+class ExposureConfig:
+    """Exposure-bias cure for GT-feedback models (they drive on their own outputs).
+
+    Scheduled sampling: at training step s of S, each fed-back command is the model's own
+    output with probability ``own_start + (own_end - own_start) * (s - 1) / (S - 1)``, else
+    the ground truth plus Gaussian ``noise`` (std, steering units). PRE models always feed
+    back their own output and ignore this.
+    """
+
+    own_start: float = 0.0
+    own_end: float = 0.0
+    noise: float = 0.0
+
+
+@dataclass
 class DriveConfig:
     """Everything that decides a steering run; defaults train a good simulator model."""
 
@@ -31,7 +50,10 @@ class DriveConfig:
     test: float = 0.2  # last fraction of rows, held out
     device: str = "cpu"
     threads: int | None = None  # torch CPU threads (None: torch's default)
-    loss: str = "mse"  # "mse" = eq. 5.1; "l1" = absolute errors (what MAE rewards)
+    loss: str = "mse"  # "mse" = eq. 5.1; "l1" = absolute errors (what MAE rewards); "huber"
+    huber_delta: float = 0.1  # loss "huber" only: squared below, absolute above
+    smooth_steering: float = 0.0  # seconds: train on labels averaged over this window (0: off)
+    exposure: ExposureConfig = dataclasses.field(default_factory=ExposureConfig)
     sequences: SequenceConfig = dataclasses.field(default_factory=SequenceConfig)
     model: ModelConfig = dataclasses.field(default_factory=ModelConfig)
     optim: OptimConfig = dataclasses.field(default_factory=OptimConfig)
