@@ -89,6 +89,24 @@ def kill_at_halt(argv: list[str], processes: int, run_dir: Path, step: int) -> N
         os.killpg(process.pid, signal.SIGKILL)
         process.wait()
         process.stderr.close()
+        _kill_workers_of(run_dir)
+
+
+def _kill_workers_of(run_dir: Path) -> None:
+    """SIGKILL every process whose command line names ``run_dir``.
+
+    torchrun can start its workers in sessions of their own, so killing its process group
+    leaves them sleeping at the halt file (seen: orphaned ranks holding 1 GB each for hours).
+    """
+    needle = str(run_dir).encode()
+    for proc in Path("/proc").iterdir():
+        if not proc.name.isdigit() or int(proc.name) == os.getpid():
+            continue
+        try:
+            if needle in (proc / "cmdline").read_bytes():
+                os.kill(int(proc.name), signal.SIGKILL)
+        except (OSError, ProcessLookupError):
+            continue  # gone already, or not ours to read
 
 
 def test_two_processes_land_on_the_weights_of_one(tmp_path: Path) -> None:
