@@ -24,19 +24,6 @@ from roadsight.drive.train import make_loss_at, own_share, train
 from roadsight.formats.udacity import read_driving_log
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-
-@pytest.fixture(scope="module")
-def tiny_log(tmp_path_factory: pytest.TempPathFactory, write_bar_log) -> Path:
-    return write_bar_log(tmp_path_factory.mktemp("tiny"), 60)
-
-
 def fed_back(model, batch, loss_at) -> torch.Tensor:
     """The steering LSTM1 receives at every step (l2fbskip: LSTM1's input is y_{t-1} alone)."""
     seen = []

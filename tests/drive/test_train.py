@@ -26,21 +26,6 @@ from roadsight.formats.udacity import (
 )
 
 
-@pytest.fixture(autouse=True)
-def one_thread():
-    """Tiny models: threads only add overhead, and the test machine's cores are shared."""
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
-
-
-@pytest.fixture(scope="module")
-def tiny_log(tmp_path_factory: pytest.TempPathFactory, write_bar_log) -> Path:
-    """60 frames: a bright bar whose position is the steering label, on all three cameras."""
-    return write_bar_log(tmp_path_factory.mktemp("tiny"), 60)
-
-
 def small_config(data: Path, steps: int, **model) -> DriveConfig:
     return DriveConfig(data=str(data), test=0.2, seed=3,
                        sequences=SequenceConfig(sequences=2, frames=5),
