@@ -26,6 +26,7 @@ from roadsight.drive.evaluate import SMOOTH_S, OpenLoopResult
 from roadsight.drive.models import TABLE_ROWS
 from roadsight.drive.protocols import Split
 from roadsight.drive.train import load_data, resolve_config, train_on
+from roadsight.metrics.spread import mean_std
 from roadsight.metrics.steering import ErrorStats
 
 PILOTNET = "PilotNet"  # NVIDIA PilotNet (Base head on the pilotnet backbone): the peer
@@ -46,11 +47,6 @@ class TableRow:
         return self.results[0][1]
 
 
-def _mean_std(values: Sequence[float]) -> tuple[float, float]:
-    a = np.asarray(values, dtype=np.float64)
-    return float(a.mean()), float(a.std()) if len(a) > 1 else 0.0
-
-
 def _stats(result: OpenLoopResult, which: str) -> tuple[ErrorStats, ErrorStats | None]:
     """(stats vs labels, stats vs smoothed labels) of the model or one of its baselines."""
     if which == "model":
@@ -63,7 +59,7 @@ def _stats(result: OpenLoopResult, which: str) -> tuple[ErrorStats, ErrorStats |
 def _line(label: str, results: Sequence[OpenLoopResult], which: str) -> str:
     raw = [_stats(r, which)[0] for r in results]
     smooth = [_stats(r, which)[1] for r in results]
-    mae, mae_sd = _mean_std([s.mae for s in raw])
+    mae, mae_sd = mean_std([s.mae for s in raw], ddof=0)
     zero = float(np.mean([r.zero.mae for r in results]))
     ratio = mae / zero if zero else float("nan")
     sm = f"{np.mean([s.mae for s in smooth]):>8.4f}" if all(smooth) else f"{'-':>8}"
@@ -119,7 +115,7 @@ def table_json(rows: Sequence[TableRow]) -> list[dict]:
         maes = [r.steering.mae for _, r in row.results]
         zeros = [r.zero.mae for _, r in row.results]
         out.append({"architecture": row.label, "doc_mae": row.doc_mae, "doc_std": row.doc_std,
-                    "mae_mean": float(np.mean(maes)), "mae_std": _mean_std(maes)[1],
+                    "mae_mean": float(np.mean(maes)), "mae_std": mean_std(maes, ddof=0)[1],
                     "zero_mae_mean": float(np.mean(zeros)),
                     "ratio_to_zero": float(np.mean(maes) / np.mean(zeros)),
                     "splits": [{"split": name, **r.to_json_dict()}

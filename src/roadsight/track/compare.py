@@ -15,9 +15,8 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-
 from roadsight.core.errors import RoadsightError
+from roadsight.metrics.spread import mean_std
 
 METRICS = ("HOTA", "MOTA", "IDF1", "IDSW")
 _SEEDED = re.compile(r"^(?P<variant>.+)-s(?P<seed>\d+)$")
@@ -60,14 +59,8 @@ def compare_trackers(det_root: str | Path, gt_dir: str | Path, seqmap: str | Pat
             for cls, cell in per_seed.items():
                 rows.append({"detections": variant, "tracker": tracker, "class": cls,
                              "runs": len(folders),
-                             **{m: _mean_std(v) for m, v in cell.items()}})
+                             **{m: [round(x, 2) for x in mean_std(v)] for m, v in cell.items()}})
     return {"rows": rows, "margins": _margins(rows, trackers)}
-
-
-def _mean_std(values: list[float]) -> list[float]:
-    data = np.asarray(values, np.float64)
-    return [round(float(data.mean()), 2),
-            round(float(data.std(ddof=1)), 2) if len(data) > 1 else 0.0]
 
 
 def _margins(rows: list[dict[str, Any]], trackers: Sequence[str]) -> list[dict[str, Any]]:

@@ -29,6 +29,7 @@ import numpy as np
 from roadsight.core.atomic import atomic_write_text
 from roadsight.core.errors import RoadsightError
 from roadsight.metrics.kitti_object_rules import DIFFICULTIES
+from roadsight.metrics.spread import mean_std
 
 VARIANTS = ("D", "F", "FD", "convlstm")
 PRESET_OF = {"D": "d", "F": "f", "FD": "fd", "convlstm": "convlstm"}
@@ -45,10 +46,6 @@ class VariantScores:
     map_r40: list[float]
     fps: list[float]
     cells: dict[str, list[float]]  # "Car/moderate" -> one AP per seed
-
-    def mean_std(self, values: Sequence[float]) -> tuple[float, float]:
-        data = np.asarray(values, np.float64)
-        return float(np.mean(data)), float(np.std(data, ddof=1)) if len(data) > 1 else 0.0
 
 
 def _cells(result) -> dict[str, float]:
@@ -137,7 +134,7 @@ def _summary(scores: dict[str, VariantScores], counts: dict[str, int], steps: in
     base_map = scores["Base"].map_r40[0]
     rows = []
     for name, entry in scores.items():
-        mean, std = entry.mean_std(entry.map_r40)
+        mean, std = mean_std(entry.map_r40)
         gain = None if name == "Base" else round(mean - base_map, 2)
         rows.append({
             "variant": name, "seeds": entry.seeds, "map_r40": [round(mean, 2), round(std, 2)],
@@ -145,7 +142,7 @@ def _summary(scores: dict[str, VariantScores], counts: dict[str, int], steps: in
             # a gain is evidence only when it is larger than the variant's own seed spread
             "gain_exceeds_spread": None if gain is None else bool(gain > std),
             "fps": round(float(np.mean(entry.fps)), 1),
-            "cells": {k: [round(v, 2) for v in entry.mean_std(values)]
+            "cells": {k: [round(v, 2) for v in mean_std(values)]
                       for k, values in entry.cells.items()},
         })
     thin = [k for k, n in counts.items() if n < MIN_OBJECTS and k.split("/")[0] != "Cyclist"]
