@@ -323,15 +323,10 @@ def collect(out_dir: str | Path, seeds: list[int], steps: int = 1000,
 def save_gif(path: str | Path, frames: list[np.ndarray], fps: int = 25, scale: int = 1) -> None:
     """An episode as an animated GIF (no video codec needed; a report embeds it as is),
     each frame enlarged ``scale`` times (96x96 observations are tiny on a page)."""
-    from PIL import Image
+    from roadsight.report.video import write_gif
 
-    if not frames:
-        return
-    images = [Image.fromarray(np.repeat(np.repeat(f, scale, 0), scale, 1)) for f in frames]
-    buffer = io.BytesIO()
-    images[0].save(buffer, format="GIF", save_all=True, append_images=images[1:],
-                   duration=int(1000 / fps), loop=0)
-    atomic_write_bytes(path, buffer.getvalue())
+    if frames:
+        write_gif((np.repeat(np.repeat(f, scale, 0), scale, 1) for f in frames), path, fps)
 
 
 def summarize(stats: list[EpisodeStats]) -> dict[str, float]:

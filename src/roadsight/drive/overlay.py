@@ -6,14 +6,12 @@ Written as an ``.mp4`` (the shared writer, ``roadsight.report.video``) or as an 
 
 from __future__ import annotations
 
-import io
 import math
 from pathlib import Path
 
 import numpy as np
 
-from roadsight.core.atomic import atomic_write_bytes
-from roadsight.report.video import VIDEO_SUFFIX, write_mp4
+from roadsight.report.video import VIDEO_SUFFIX, write_gif, write_mp4
 
 STRIP = 60  # pixels of running plot under the frame
 HISTORY = 100  # frames shown in the running plot
@@ -59,11 +57,7 @@ def write_comparison(path: str | Path, frames: list[np.ndarray], truth: np.ndarr
 
 def write_comparison_gif(path: str | Path, frames: list[np.ndarray], truth: np.ndarray,
                          predicted: np.ndarray, fps: int = 10) -> None:
-    """An animated GIF (no codec needed) of the overlays."""
-    images = [draw_frame(f, truth, predicted, i) for i, f in enumerate(frames)]
-    if not images:
-        return
-    buffer = io.BytesIO()
-    images[0].save(buffer, format="GIF", save_all=True, append_images=images[1:],
-                   duration=int(1000 / fps), loop=0)
-    atomic_write_bytes(path, buffer.getvalue())
+    """An animated GIF (no codec needed) of the overlays (the shared writer)."""
+    if frames:
+        write_gif((np.asarray(draw_frame(f, truth, predicted, i)) for i, f in enumerate(frames)),
+                  path, fps)
