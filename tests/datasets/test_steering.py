@@ -180,3 +180,21 @@ def test_prepare_frame_resizes_to_height_width() -> None:
     assert prepare_frame(frame, (40, 80)).shape == (40, 80, 3)
     small = np.arange(40 * 80 * 3, dtype=np.uint8).reshape(40, 80, 3)
     np.testing.assert_array_equal(prepare_frame(small, (40, 80)), small)
+
+
+@pytest.mark.parametrize("shape,size", [((160, 320), (40, 80)), ((96, 96), (40, 80)),
+                                        ((375, 1242), (66, 200)), ((40, 80), (66, 200))])
+def test_prepare_frame_stays_within_one_grey_level_of_pillows_bilinear(shape, size) -> None:
+    """The training frames and the live frames share this resize; it replaced Pillow's
+    BILINEAR (what the recipe's numbers were measured with), so it must look the same."""
+    from PIL import Image
+
+    rng = np.random.default_rng(1)
+    smooth = np.cumsum(rng.normal(0, 8, (*shape, 3)), axis=1) % 256
+    for frame in (rng.integers(0, 256, (*shape, 3)), smooth):
+        frame = frame.astype(np.uint8)
+        pillow = np.asarray(Image.fromarray(frame).resize(size[::-1], Image.Resampling.BILINEAR))
+        ours = prepare_frame(frame, size)
+        assert ours.shape == (*size, 3) and ours.dtype == np.uint8
+        difference = np.abs(ours.astype(int) - pillow.astype(int))
+        assert difference.max() <= 1 and difference.mean() < 0.3

@@ -133,6 +133,9 @@ class SimulatorCNN(_Cropped):
             self.yaw = nn.Sequential(nn.Linear(2 * config.correlation + 3, 32), nn.ReLU(),
                                      nn.Linear(32, YAW_FEATURES), nn.ReLU())
             self.out_features += YAW_FEATURES
+            self.register_buffer("offsets", torch.arange(-config.correlation,
+                                                         config.correlation + 1.0),
+                                 persistent=False)
 
     def forward(self, x: torch.Tensor) -> torch.Tensor:
         features = self.body(self.crop_resize(x) - 0.5)
@@ -153,8 +156,7 @@ class SimulatorCNN(_Cropped):
         costs = (windows - reference[:, :, None]).abs().mean((-1, 1))
         costs = costs - costs.min(1, keepdim=True).values
         costs = costs / (costs.mean(1, keepdim=True) + 1e-6)
-        offsets = torch.arange(-s, s + 1, dtype=x.dtype, device=x.device)
-        shift = (torch.softmax(-4.0 * costs, 1) * offsets).sum(1, keepdim=True)
+        shift = (torch.softmax(-4.0 * costs, 1) * self.offsets.to(x.dtype)).sum(1, keepdim=True)
         return torch.cat([costs, shift.clamp(min=0), (-shift).clamp(min=0)], 1)
 
 

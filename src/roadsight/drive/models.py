@@ -161,6 +161,12 @@ class SteeringModel(nn.Module):
         ``motion`` frames across calls (``reset`` forgets them)."""
         if not self.motion:
             return self.backbone(frames)
+        if len(frames) == 1 and self.motion == 1:
+            # Live driving's one frame a step: the same stack as below in two ops, not six (a
+            # step() is a few dozen small ops, each ~5 us on a slow core).
+            earlier = frames if self._recent is None else self._recent
+            self._recent = frames
+            return self.backbone(torch.cat([frames, earlier], dim=1))
         seen = frames if self._recent is None else torch.cat([self._recent, frames])
         first = len(seen) - len(frames)
         earlier = (torch.arange(first, len(seen), device=frames.device)
@@ -243,7 +249,6 @@ class SteeringModel(nn.Module):
         self._live = carry
         return out[0]
 
-    @torch.no_grad()
     def step(self, frame: np.ndarray) -> tuple[float, float]:
         """One live frame (RGB uint8 ``H x W x 3``, any size) -> (steering, throttle).
 
@@ -251,9 +256,12 @@ class SteeringModel(nn.Module):
         ``roadsight.load`` already are) and ``reset()`` at the start of each drive.
         """
         x = frames_to_tensor(prepare_frame(frame, self.frame_size))[None]
-        x = x.to(next(self.parameters()).device)
-        out = self.step_features(self.live_features(x))
-        return float(out[-1, 0]), float(out[-1, 1])
+        # inference_mode, not no_grad: a step is a few dozen tiny ops, and skipping their
+        # version counters and view tracking is ~10 % of it.
+        with torch.inference_mode():
+            x = x.to(next(self.parameters()).device)
+            steering, throttle = self.step_features(self.live_features(x))[-1].tolist()
+        return steering, throttle
 
 
 LOSSES = ("mse", "l1", "huber")
