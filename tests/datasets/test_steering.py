@@ -198,3 +198,10 @@ def test_prepare_frame_stays_within_one_grey_level_of_pillows_bilinear(shape, si
         assert ours.shape == (*size, 3) and ours.dtype == np.uint8
         difference = np.abs(ours.astype(int) - pillow.astype(int))
         assert difference.max() <= 1 and difference.mean() < 0.3
+
+
+def test_prepare_frame_takes_a_read_only_frame_without_a_warning(recwarn) -> None:
+    frame = np.zeros((160, 320, 3), dtype=np.uint8)
+    frame.flags.writeable = False  # np.asarray(PIL image) is read-only
+    assert prepare_frame(frame, (40, 80)).shape == (40, 80, 3)
+    assert not [w for w in recwarn if "not writable" in str(w.message)]

@@ -139,7 +139,8 @@ def prepare_frame(rgb: np.ndarray, frame_size: tuple[int, int]) -> np.ndarray:
     rgb = np.ascontiguousarray(rgb, dtype=np.uint8)
     if rgb.shape[:2] == (h, w):
         return rgb
-    image = torch.from_numpy(rgb).permute(2, 0, 1)[None]  # channels-last view: the fast kernel
+    # A writable array: torch warns on read-only ones (decoded images often are).
+    image = torch.from_numpy(np.require(rgb, requirements=["W"])).permute(2, 0, 1)[None]
     resized = F.interpolate(image, size=(h, w), mode="bilinear", align_corners=False,
                             antialias=True)
     return np.ascontiguousarray(resized[0].permute(1, 2, 0).numpy())
