@@ -6,10 +6,12 @@ import numpy as np
 import pytest
 import torch
 from torch import Tensor
+from torchvision.ops import box_iou
 
 from roadsight.detect.anchors import (
     AnchorGrid,
     anchors_kmeans,
+    densify_shapes,
     iou_wh,
     mean_best_iou,
     split_anchors_by_scale,
@@ -64,6 +66,27 @@ def test_grid_with_strides_places_cells_at_offset_plus_stride() -> None:
     centres = (boxes[:, :2] + boxes[:, 2:]) / 2
     torch.testing.assert_close(centres[0], torch.tensor([14.5, 14.5]))
     torch.testing.assert_close(centres[1 * 3 + 2], torch.tensor([46.5, 30.5]))
+
+
+def test_densify_repeats_only_shapes_thinner_than_the_stride() -> None:
+    shapes, shifts = densify_shapes(np.array([[8.0, 24.0], [40.0, 30.0]]), 16, 4)
+    assert shapes.tolist() == [[8.0, 24.0]] * 4 + [[40.0, 30.0]]
+    assert shifts.tolist() == [[-6.0, 0.0], [-2.0, 0.0], [2.0, 0.0], [6.0, 0.0], [0.0, 0.0]]
+    same, none = densify_shapes(np.array([[8.0, 24.0]]), 16, 1)
+    assert same.tolist() == [[8.0, 24.0]] and none.tolist() == [[0.0, 0.0]]
+
+
+def test_densified_grid_gives_a_thin_box_between_centres_an_overlapping_anchor() -> None:
+    # A 10x30 pedestrian centred 6 px right of a cell centre, on a stride-16 grid.
+    box = torch.tensor([[14.5 + 6 - 5, 15.5, 14.5 + 6 + 5, 45.5]])
+    shape = np.array([[10.0, 30.0]])
+    plain = AnchorGrid([shape], strides=[16], offsets=[14.5])([(3, 3)], (48, 48))
+    shapes, shifts = densify_shapes(shape, 16, 4)
+    dense = AnchorGrid([shapes], strides=[16], offsets=[14.5], shifts=[shifts])([(3, 3)],
+                                                                               (48, 48))
+    assert dense.shape[0] == 4 * plain.shape[0]
+    assert box_iou(box, plain).max() < 0.3  # best: 4 of its 10 px wide overlap (6 px off)
+    assert box_iou(box, dense).max() == pytest.approx(1.0)  # a copy sits at +6 px
 
 
 def _receptive_centres(backbone, tap: str, length: int, axis: int, size: tuple[int, int]

@@ -54,6 +54,20 @@ def test_hardest_negatives_are_the_ones_mined() -> None:
     assert loss["loss_bg"].item() == pytest.approx(expected.item(), rel=1e-5)
 
 
+def test_class_weights_scale_the_positive_terms_of_their_class_only() -> None:
+    anchors, target, matches, deltas, logits = setup()  # one positive, of class 2
+    plain = DetectionLoss(min_negatives=0)(deltas + 0.5, logits, anchors, matches, [target],
+                                           CODER)
+    weighted = DetectionLoss(min_negatives=0, class_weights=[1.0, 3.0])(
+        deltas + 0.5, logits, anchors, matches, [target], CODER)
+    other = DetectionLoss(min_negatives=0, class_weights=[3.0, 1.0])(
+        deltas + 0.5, logits, anchors, matches, [target], CODER)
+    assert weighted["loss_cls"].item() == pytest.approx(3 * plain["loss_cls"].item())
+    assert weighted["loss_box"].item() == pytest.approx(3 * plain["loss_box"].item())
+    assert weighted["loss_bg"].item() == pytest.approx(plain["loss_bg"].item())
+    assert other["loss_cls"].item() == pytest.approx(plain["loss_cls"].item())
+
+
 def test_ignored_anchors_contribute_nothing() -> None:
     anchors, target, matches, deltas, logits = setup()
     logits[0, 20:, 1] = 9.0

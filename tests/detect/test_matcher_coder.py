@@ -55,3 +55,15 @@ def test_dontcare_regions_produce_no_negatives() -> None:
 
 def test_a_frame_without_objects_is_all_background() -> None:
     assert (Matcher()(ANCHORS, torch.zeros(0, 4)) == NEGATIVE).all()
+
+
+def test_best_k_gives_a_thin_box_its_k_best_anchors_above_the_floor() -> None:
+    # Four anchors sliding off a 10x30 box: IoU 1, 0.6, 0.33, 0.05.
+    gt = torch.tensor([[0.0, 0.0, 10.0, 30.0]])
+    anchors = torch.tensor([[0.0, 0.0, 10.0, 30.0], [2.5, 0.0, 12.5, 30.0],
+                            [5.0, 0.0, 15.0, 30.0], [9.0, 0.0, 19.0, 30.0]])
+    assert Matcher(positive_iou=0.7)(anchors, gt).tolist() == [0, IGNORED, NEGATIVE, NEGATIVE]
+    three = Matcher(positive_iou=0.7, best_k=3, best_k_iou=0.3)(anchors, gt)
+    assert three.tolist() == [0, 0, 0, NEGATIVE]
+    # The floor keeps a far anchor out however large k is.
+    assert Matcher(positive_iou=0.7, best_k=4, best_k_iou=0.3)(anchors, gt)[3] == NEGATIVE

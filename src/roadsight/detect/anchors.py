@@ -84,6 +84,28 @@ def split_anchors_by_scale(anchors: list[list[float]], strides: list[int]) -> li
     return result
 
 
+def densify_shapes(shapes: np.ndarray, stride: int, copies: int) -> tuple[np.ndarray, np.ndarray]:
+    """FaceBoxes' anchor densification: ``(K, 2)`` shapes -> ``(K', 2)`` shapes, ``(K', 2)`` shifts.
+
+    Why: on a stride-16 map a pedestrian 7-12 px wide lies up to 8 px off every anchor centre,
+    and a 10-px anchor shifted 8 px overlaps it at IoU 0.1, so a thin box gets one positive
+    anchor at best (a car 7.5). A shape narrower (lower) than the stride is repeated at
+    ``copies`` positions across the cell in x (y), spaced ``stride / copies`` apart around the
+    cell centre; wider shapes keep one copy at the centre. ``copies`` 1 changes nothing.
+    """
+    out_shapes, out_shifts = [], []
+    for w, h in np.asarray(shapes, dtype=np.float64).reshape(-1, 2):
+        nx = copies if w < stride else 1
+        ny = copies if h < stride else 1
+        xs = stride * ((np.arange(nx) + 0.5) / nx - 0.5)
+        ys = stride * ((np.arange(ny) + 0.5) / ny - 0.5)
+        for dy in ys:
+            for dx in xs:
+                out_shapes.append((w, h))
+                out_shifts.append((dx, dy))
+    return np.asarray(out_shapes).reshape(-1, 2), np.asarray(out_shifts).reshape(-1, 2)
+
+
 class AnchorGrid(nn.Module):
     """Anchor boxes for every cell of every prediction map, in the head's output order.
 
@@ -92,11 +114,13 @@ class AnchorGrid(nn.Module):
     ``(offset + j·stride, offset + i·stride)``: the anchor sits where the cell's features look.
     Without them, a map of ``h×w`` cells on an ``H×W`` image is spread evenly,
     ``((j + 0.5)·W/w, (i + 0.5)·H/h)``. The boxes are ordered (row, column, anchor), matching
-    the head's ``(N, K·D, h, w) -> (N, h·w·K, D)``.
+    the head's ``(N, K·D, h, w) -> (N, h·w·K, D)``. ``shifts[g]`` (``(K_g, 2)``, default 0)
+    moves each shape's centre within the cell (``densify_shapes``).
     """
 
     def __init__(self, shapes: list[np.ndarray], strides: list[int] | None = None,
-                 offsets: list[float] | None = None) -> None:
+                 offsets: list[float] | None = None,
+                 shifts: list[np.ndarray] | None = None) -> None:
         super().__init__()
         self.num_groups = len(shapes)
         if (strides is None) != (offsets is None) or (
@@ -106,6 +130,9 @@ class AnchorGrid(nn.Module):
         for g, s in enumerate(shapes):
             self.register_buffer(f"shapes{g}", torch.as_tensor(s, dtype=torch.float32),
                                  persistent=False)
+            shift = np.zeros((len(s), 2)) if shifts is None else shifts[g]
+            self.register_buffer(f"shifts{g}", torch.as_tensor(shift, dtype=torch.float32)
+                                 .reshape(-1, 2), persistent=False)
 
     def anchors_per_cell(self) -> list[int]:
         return [getattr(self, f"shapes{g}").shape[0] for g in range(self.num_groups)]
@@ -126,6 +153,7 @@ class AnchorGrid(nn.Module):
                 cy, cx = offset + rows * stride, offset + cols * stride
             yy, xx = torch.meshgrid(cy, cx, indexing="ij")
             centres = torch.stack([xx, yy], dim=-1).reshape(h * w, 1, 2)  # (hw, 1, 2)
+            centres = centres + getattr(self, f"shifts{g}").reshape(1, -1, 2)  # (hw, K, 2)
             half = shapes.reshape(1, -1, 2) / 2  # (1, K, 2)
             boxes = torch.cat([centres - half, centres + half], dim=-1)  # (hw, K, 4)
             out.append(boxes.reshape(-1, 4))

@@ -43,6 +43,9 @@ class ModelConfig:
     ``input_size`` is (width, height) of the network input; ``anchors`` are (w, h) in those
     pixels, or None to run k-means (``anchors_k`` shapes) on the training labels at train time.
     ``coder_weights`` scale eq. 3.1's offsets (1, 1, 1, 1 is eq. 3.1 verbatim).
+    ``anchor_densify`` > 1 repeats every anchor narrower (lower) than its map's stride at that
+    many positions across each cell (``detect.anchors.densify_shapes``), so thin pedestrians
+    get anchors that overlap them.
     """
 
     backbone: BackboneConfig = field(default_factory=BackboneConfig)
@@ -51,6 +54,7 @@ class ModelConfig:
     anchors: list[list[float]] | None = field(
         default_factory=lambda: [list(map(float, a)) for a in SQUEEZEDET_ANCHORS])
     anchors_k: int = 9
+    anchor_densify: int = 1
     head_dropout: float = 0.0
     coder_weights: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0, 1.0])
     matcher: Matcher = field(default_factory=Matcher)
@@ -175,6 +179,7 @@ def check_detect_config(config: DetectConfig) -> DetectConfig:
               ("optim.lr_step", o.lr_step >= 1), ("optim.lr_gamma", o.lr_gamma > 0),
               ("optim.warmup_steps", o.warmup_steps >= 0),
               ("model.head_dropout", 0 <= m.head_dropout < 1),
+              ("model.anchor_densify", m.anchor_densify >= 1),
               ("model.postprocess.nms_iou", 0 < p.nms_iou <= 1),
               ("model.postprocess.score_threshold", 0 <= p.score_threshold < 1),
               ("model.postprocess.pre_nms_top_k", p.pre_nms_top_k >= 1),

@@ -37,6 +37,10 @@ class DetectionLoss:
     box_weight: float = 1.0
     objectness_positive: float = 75.0
     objectness_negative: float = 100.0
+    # Weight of each class's positive anchors in the class and box terms (None: all 1), in
+    # model.classes order. Why: on the demo's frames cars hold 86-93% of the positive anchors
+    # (416 training cars, 136 pedestrians, 37 cyclists, and a car matches more anchors).
+    class_weights: list[float] | None = None
 
     def __call__(self, deltas: Tensor, logits: Tensor, anchors: Tensor, matches: Tensor,
                  targets: list[dict[str, Tensor]], coder: BoxCoder) -> dict[str, Tensor]:
@@ -55,16 +59,18 @@ class DetectionLoss:
             labels[i][positive[i]] = target["labels"][idx]
         anchors_pos = anchors.expand_as(deltas)[positive]
         box_targets = coder.encode_single(gt_boxes[positive], anchors_pos)  # eq. 3.5
-        loss_box = F.smooth_l1_loss(deltas[positive], box_targets, beta=1 / 9,
-                                    reduction="sum") / n_matched  # eq. 3.4
+        weight = self._weights(labels[positive])
+        loss_box = (F.smooth_l1_loss(deltas[positive], box_targets, beta=1 / 9,
+                                     reduction="none").sum(dim=1) * weight).sum() \
+            / n_matched  # eq. 3.4
         if self.background == "ssd":
-            terms = self._ssd(logits, labels, positive, matches == NEGATIVE, n_matched)
+            terms = self._ssd(logits, labels, positive, matches == NEGATIVE, n_matched, weight)
         elif self.background == "squeezedet":
             with torch.no_grad():
                 pred = coder.decode_single(deltas[positive].detach(), anchors_pos)
                 iou = box_iou(pred, gt_boxes[positive]).diagonal() if len(pred) else pred[:, 0]
             terms = self._squeezedet(logits, labels, positive, matches == NEGATIVE, n_matched,
-                                     iou)
+                                     iou, weight)
         else:
             raise ValueError(f"unknown background model {self.background!r}")
         terms["loss_box"] = loss_box
@@ -72,11 +78,18 @@ class DetectionLoss:
             + self.box_weight * loss_box  # eq. 3.2 (+ background)
         return terms
 
+    def _weights(self, labels: Tensor) -> Tensor:
+        """Per-positive weight from its 1-based class label (ones without class_weights)."""
+        if self.class_weights is None:
+            return torch.ones(labels.shape, device=labels.device)
+        table = torch.tensor([0.0, *self.class_weights], device=labels.device)
+        return table[labels]
+
     def _ssd(self, logits: Tensor, labels: Tensor, positive: Tensor, negative: Tensor,
-             n_matched: Tensor) -> dict[str, Tensor]:
+             n_matched: Tensor, weight: Tensor) -> dict[str, Tensor]:
         ce = F.cross_entropy(logits.flatten(0, 1), labels.flatten(),
                              reduction="none").view(labels.shape)  # (N, A)
-        loss_cls = ce[positive].sum() / n_matched  # eq. 3.3
+        loss_cls = (ce[positive] * weight).sum() / n_matched  # eq. 3.3
         # Hard negatives: per image, the negatives the model is most wrong about.
         mined = torch.where(negative, ce.detach(), torch.full_like(ce, -1.0))
         rank = mined.argsort(dim=1, descending=True).argsort(dim=1)  # (N, A) 0 = hardest
@@ -87,10 +100,10 @@ class DetectionLoss:
         return {"loss_cls": loss_cls, "loss_bg": loss_bg}
 
     def _squeezedet(self, logits: Tensor, labels: Tensor, positive: Tensor, negative: Tensor,
-                    n_matched: Tensor, iou: Tensor) -> dict[str, Tensor]:
+                    n_matched: Tensor, iou: Tensor, weight: Tensor) -> dict[str, Tensor]:
         objectness = torch.sigmoid(logits[..., 0])
-        loss_cls = F.cross_entropy(logits[..., 1:][positive], labels[positive] - 1,
-                                   reduction="sum") / n_matched
+        loss_cls = (F.cross_entropy(logits[..., 1:][positive], labels[positive] - 1,
+                                    reduction="none") * weight).sum() / n_matched
         loss_obj = self.objectness_positive * ((objectness[positive] - iou) ** 2).sum() \
             / n_matched
         n_negative = global_count(negative.sum()).clamp(min=1)

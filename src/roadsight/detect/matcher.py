@@ -36,11 +36,17 @@ class Matcher:
         negative_iou: IoU below which an unmatched anchor is background.
         ignore_overlap: an anchor with more than this share of its area inside a DontCare /
             ignored region (or IoU ≥ ``negative_iou`` with it) is not background.
+        best_k: each ground truth also takes its ``best_k`` highest-IoU anchors whose IoU is
+            at least ``best_k_iou`` (1: only its best one, the document's rule). Why: a car
+            clears ``positive_iou`` with 7.5 anchors on average, a thin pedestrian with 1.3,
+            so the small classes get 20x fewer positive terms than cars.
     """
 
     positive_iou: float = 0.7
     negative_iou: float = 0.4
     ignore_overlap: float = 0.5
+    best_k: int = 1
+    best_k_iou: float = 0.3
 
     def __call__(self, anchors: Tensor, boxes: Tensor, ignore: Tensor | None = None) -> Tensor:
         """``anchors (A, 4), boxes (G, 4), ignore (M, 4) -> (A,)`` GT index, NEGATIVE or IGNORED."""
@@ -55,6 +61,10 @@ class Matcher:
             # Every ground truth gets its best anchor, however low the IoU (eq. 3.2's 1_ijk);
             # a degenerate (zero-area) box has no best anchor.
             real = torch.nonzero((boxes[:, 2] > boxes[:, 0]) & (boxes[:, 3] > boxes[:, 1]))[:, 0]
+            if self.best_k > 1 and len(real):
+                top_iou, top = iou[real].topk(min(self.best_k, iou.shape[1]), dim=1)
+                keep = top_iou >= self.best_k_iou
+                matches[top[keep]] = real[:, None].expand_as(top)[keep]
             matches[iou[real].argmax(dim=1)] = real
         if ignore is not None and ignore.numel():
             covered = (intersection_over_first(anchors, ignore).max(dim=1).values

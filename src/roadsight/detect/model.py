@@ -16,7 +16,7 @@ from torch import Tensor, nn
 from torchvision.models.detection._utils import BoxCoder
 
 from roadsight.core.config import config_from_dict
-from roadsight.detect.anchors import AnchorGrid, split_anchors_by_scale
+from roadsight.detect.anchors import AnchorGrid, densify_shapes, split_anchors_by_scale
 from roadsight.detect.backbones import Backbone, build_backbone
 from roadsight.detect.config import ModelConfig
 from roadsight.detect.head import PredictionHead, group_taps_by_stride
@@ -128,9 +128,12 @@ def build_detector(config: ModelConfig, weights: str | None = "config") -> Detec
                               bb.batch_norm, bb.wide)
     groups = group_taps_by_stride(bb.taps, backbone.strides)
     strides = [backbone.strides[g[0]] for g in groups]
-    shapes = split_anchors_by_scale(config.anchors, strides)
+    dense = [densify_shapes(s, stride, config.anchor_densify)
+             for s, stride in zip(split_anchors_by_scale(config.anchors, strides), strides,
+                                  strict=True)]
     # Taps of one group share their stride and their layers' offset (same pooling history).
-    anchors = AnchorGrid(shapes, strides, [backbone.offsets[g[0]] for g in groups])
+    anchors = AnchorGrid([d[0] for d in dense], strides, [backbone.offsets[g[0]] for g in groups],
+                         [d[1] for d in dense])
     num_classes = len(config.classes)
     prior = 0.99  # initial P(background): training starts from "nothing here"
     if config.loss.background == "ssd":
