@@ -64,3 +64,18 @@ def test_roadsight_load_rebuilds_the_model_from_a_checkpoint(tmp_path, tiny_conf
     x = torch.rand(1, 3, 48, 96)
     with torch.no_grad():
         torch.testing.assert_close(again.raw(x)[1], model.eval().raw(x)[1])
+
+
+def test_densified_thin_anchors_widen_the_head_and_keep_the_output_contract(tiny_config) -> None:
+    # Stride 8: the 15- and 25-px anchors are wider than a cell, the 6-px one is not.
+    plain = build_detector(tiny_config(anchors="[[6,12],[15,12],[25,18]]"))
+    dense = build_detector(tiny_config(anchors="[[6,12],[15,12],[25,18]]", anchor_densify=2))
+    assert plain.anchors.anchors_per_cell() == [3] and dense.anchors.anchors_per_cell() == [4]
+    assert dense.head.convs[0].out_channels == 4 * (4 + 1 + 1)
+    with torch.no_grad():
+        deltas, _, anchors = dense.eval().raw(torch.rand(1, 3, 48, 96))
+    cells = 6 * 12
+    assert deltas.shape == (1, cells * 4, 4) and anchors.shape == (cells * 4, 4)
+    # Cell 0's two 6-px copies sit 4 px apart, at the cell centre -/+ 2 px.
+    centres = (anchors[:2, 0] + anchors[:2, 2]) / 2
+    assert (centres[1] - centres[0]).item() == 4.0
