@@ -111,6 +111,19 @@ def test_top_k_and_max_detections_bound_the_output() -> None:
     torch.testing.assert_close(out["scores"], torch.tensor([1.0, 0.9, 0.8]))
 
 
+def test_top_k_per_class_keeps_a_weak_class_that_a_shared_top_k_drops() -> None:
+    # Ten well-separated boxes: cars score 0.5-0.95 everywhere, a pedestrian 0.2 on box 9.
+    boxes = torch.stack([torch.tensor([i * 30.0, 0.0, i * 30.0 + 20, 20]) for i in range(10)])[None]
+    scores = torch.zeros(1, 10, 2)
+    scores[0, :, 0] = torch.linspace(0.5, 0.95, 10)
+    scores[0, 9, 1] = 0.2
+    shared = Postprocess(pre_nms_top_k=4)(boxes, scores, (1000, 1000))[0]
+    assert shared["labels"].tolist() == [1, 1, 1, 1]
+    per_class = Postprocess(pre_nms_top_k=4, top_k_per_class=True)(boxes, scores, (1000, 1000))[0]
+    assert per_class["labels"].tolist() == [1, 1, 1, 1, 2]
+    torch.testing.assert_close(per_class["scores"][-1], torch.tensor(0.2))
+
+
 def test_bfloat16_head_outputs_give_the_float32_loss() -> None:
     # Under CPU autocast the head's outputs are bfloat16. A thin box far from the origin
     # (x 1000.5 -> 1001.9) rounds to zero width in bfloat16, so targets built in the outputs'

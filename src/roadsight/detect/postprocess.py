@@ -1,6 +1,7 @@
 """From decoded boxes and score logits to final detections (the document's "refinement").
 
-Per image: class scores, score threshold, the top ``pre_nms_top_k`` (anchor, class) pairs,
+Per image: class scores, score threshold, the top ``pre_nms_top_k`` (anchor, class) pairs
+(or, with ``top_k_per_class``, the top ``pre_nms_top_k`` anchors of each class, as SSD does),
 per-class NMS (``batched_nms``, IoU 0.4 like SqueezeDet) and at most ``max_detections``
 boxes, clipped to the image. SqueezeDet keeps its top 64 boxes before NMS; so do we by default.
 The same code runs after the PyTorch model and after an ONNX Runtime session.
@@ -31,6 +32,10 @@ class Postprocess:
     pre_nms_top_k: int = 64
     nms_iou: float = 0.4
     max_detections: int = 64
+    # Why per class: a young model scores dozens of duplicates of each car above every
+    # pedestrian, and a shared top-k of 256 then holds no pedestrian at all (the demo's model:
+    # highest pedestrian probability 0.07 on val frames, next to cars at 1.0).
+    top_k_per_class: bool = False
 
     def __call__(self, boxes: Tensor, scores: Tensor, image_size: tuple[int, int]
                  ) -> list[dict[str, Tensor]]:
@@ -39,9 +44,7 @@ class Postprocess:
         num_classes = scores.shape[-1]
         for img_boxes, img_scores in zip(boxes, scores, strict=True):
             flat = img_scores.flatten()  # (A*C,) anchor-major
-            keep = torch.nonzero(flat > self.score_threshold).squeeze(1)
-            top = flat[keep].topk(min(self.pre_nms_top_k, keep.numel())).indices
-            keep = keep[top]
+            keep = self._candidates(flat, num_classes)
             anchor, label = keep // num_classes, keep % num_classes
             b = clip_boxes_to_image(img_boxes[anchor], image_size)
             s = flat[keep]
@@ -50,3 +53,15 @@ class Postprocess:
             kept = batched_nms(b, s, label, self.nms_iou)[: self.max_detections]
             out.append({"boxes": b[kept], "scores": s[kept], "labels": label[kept] + 1})
         return out
+
+    def _candidates(self, flat: Tensor, num_classes: int) -> Tensor:
+        """Indices into ``flat`` (anchor-major ``A*C`` scores) above the threshold, best first:
+        the top ``pre_nms_top_k`` overall, or of each class with ``top_k_per_class``."""
+        keep = torch.nonzero(flat > self.score_threshold).squeeze(1)
+        if not self.top_k_per_class:
+            return keep[flat[keep].topk(min(self.pre_nms_top_k, keep.numel())).indices]
+        chosen = []
+        for c in range(num_classes):
+            mine = keep[keep % num_classes == c]
+            chosen.append(mine[flat[mine].topk(min(self.pre_nms_top_k, mine.numel())).indices])
+        return torch.cat(chosen)
