@@ -54,6 +54,20 @@ def test_hardest_negatives_are_the_ones_mined() -> None:
     assert loss["loss_bg"].item() == pytest.approx(expected.item(), rel=1e-5)
 
 
+def test_class_weights_scale_the_positive_terms_of_their_class_only() -> None:
+    anchors, target, matches, deltas, logits = setup()  # one positive, of class 2
+    plain = DetectionLoss(min_negatives=0)(deltas + 0.5, logits, anchors, matches, [target],
+                                           CODER)
+    weighted = DetectionLoss(min_negatives=0, class_weights=[1.0, 3.0])(
+        deltas + 0.5, logits, anchors, matches, [target], CODER)
+    other = DetectionLoss(min_negatives=0, class_weights=[3.0, 1.0])(
+        deltas + 0.5, logits, anchors, matches, [target], CODER)
+    assert weighted["loss_cls"].item() == pytest.approx(3 * plain["loss_cls"].item())
+    assert weighted["loss_box"].item() == pytest.approx(3 * plain["loss_box"].item())
+    assert weighted["loss_bg"].item() == pytest.approx(plain["loss_bg"].item())
+    assert other["loss_cls"].item() == pytest.approx(plain["loss_cls"].item())
+
+
 def test_ignored_anchors_contribute_nothing() -> None:
     anchors, target, matches, deltas, logits = setup()
     logits[0, 20:, 1] = 9.0
@@ -95,6 +109,19 @@ def test_top_k_and_max_detections_bound_the_output() -> None:
     scores = torch.linspace(0.1, 1.0, 10).view(1, 10, 1)
     out = Postprocess(pre_nms_top_k=5, max_detections=3)(boxes, scores, (1000, 1000))[0]
     torch.testing.assert_close(out["scores"], torch.tensor([1.0, 0.9, 0.8]))
+
+
+def test_top_k_per_class_keeps_a_weak_class_that_a_shared_top_k_drops() -> None:
+    # Ten well-separated boxes: cars score 0.5-0.95 everywhere, a pedestrian 0.2 on box 9.
+    boxes = torch.stack([torch.tensor([i * 30.0, 0.0, i * 30.0 + 20, 20]) for i in range(10)])[None]
+    scores = torch.zeros(1, 10, 2)
+    scores[0, :, 0] = torch.linspace(0.5, 0.95, 10)
+    scores[0, 9, 1] = 0.2
+    shared = Postprocess(pre_nms_top_k=4)(boxes, scores, (1000, 1000))[0]
+    assert shared["labels"].tolist() == [1, 1, 1, 1]
+    per_class = Postprocess(pre_nms_top_k=4, top_k_per_class=True)(boxes, scores, (1000, 1000))[0]
+    assert per_class["labels"].tolist() == [1, 1, 1, 1, 2]
+    torch.testing.assert_close(per_class["scores"][-1], torch.tensor(0.2))
 
 
 def test_bfloat16_head_outputs_give_the_float32_loss() -> None:
