@@ -38,14 +38,20 @@ def synth() -> None:
               help="Domain randomisation level: 0 none (the plain look), 1 sensor (exposure, "
                    "white balance, blur, noise, JPEG), 2 also random colours, light, textures, "
                    "camera height and pitch, 3 also distractor clutter.")
+@click.option("--car-look", type=click.Choice(["plain", "detailed"]), default="plain",
+              show_default=True,
+              help="Cars as before (plain), or detailed: glossy paint, wheel arches and rims, "
+                   "bumpers, plates, lights, dark underbody and contact shadow. Same streets, "
+                   "same labels.")
 def object_command(out: Path, frames: int, seed: int, workers: int, width: int | None,
-                   height: int | None, focal: float | None, randomize: int) -> None:
+                   height: int | None, focal: float | None, randomize: int,
+                   car_look: str) -> None:
     """KITTI object benchmark layout: images, 15-field labels, calib files, split files."""
     from roadsight.synth.camera import Camera
     from roadsight.synth.object_set import write_object_set
 
     camera = Camera.kitti(width, height, focal)
-    write_object_set(out, frames, seed, camera, workers, randomize)
+    write_object_set(out, frames, seed, camera, workers, randomize, car_look)
     click.echo(f"wrote {frames} frames ({camera.width}x{camera.height}) -> {out}")
 
 

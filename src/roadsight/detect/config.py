@@ -73,6 +73,7 @@ class SyntheticData:
     frames: int = 300
     seed: int = 0
     randomize: int = 0  # domain randomisation level 0..3 (synth.randomize)
+    car_look: str = "plain"  # plain or detailed cars (synth.car_look)
     width: int = 624
     height: int = 188
     share: float = 0.5

@@ -25,8 +25,9 @@ def cache_root() -> Path:
 
 def cache_key(spec: SyntheticData) -> str:
     """Folder name of the frames ``spec`` describes (``share`` changes no pixel: not in it)."""
+    look = "" if spec.car_look == "plain" else f"-cars-{spec.car_look}"
     return (f"synth-object-{RENDERER_TAG}-{spec.frames}f-seed{spec.seed}-rand{spec.randomize}"
-            f"-{spec.width}x{spec.height}")
+            f"-{spec.width}x{spec.height}{look}")
 
 
 def synthetic_root(spec: SyntheticData, progress: bool = True) -> Path:
@@ -42,7 +43,7 @@ def synthetic_root(spec: SyntheticData, progress: bool = True) -> Path:
     if progress:
         print(f"rendering {spec.frames} synthetic frames into {folder} (once)", flush=True)
     write_object_set(partial, spec.frames, spec.seed, Camera.kitti(spec.width, spec.height),
-                     randomize=spec.randomize)
+                     randomize=spec.randomize, car_look=spec.car_look)
     try:
         partial.rename(folder)
     except OSError:  # another process finished the same frames first: theirs are identical

@@ -24,6 +24,7 @@ FLAT = 0
 GLASS = 1  # darker towards the bottom, like a reflecting window
 FACADE = 2  # a grid of windows on a building wall
 FOLIAGE = 3  # leafy mottling
+GLOSS = 4  # car paint: reflects the bright sky above its belt line, the dark street below
 
 
 @dataclass

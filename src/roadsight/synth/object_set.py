@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import multiprocessing
 from collections.abc import Iterator
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import numpy as np
@@ -26,6 +26,7 @@ from roadsight.formats.kitti_object import (
     write_split,
 )
 from roadsight.synth.camera import KITTI_BASELINE, Camera
+from roadsight.synth.car_look import CAR_LOOKS
 from roadsight.synth.labels import LabelRules, frame_labels, to_object_labels
 from roadsight.synth.layout import street_scene
 from roadsight.synth.png import write_png
@@ -67,14 +68,17 @@ def object_scene(seed: int, index: int) -> tuple[Scene, CameraPose, float]:
 
 def object_frame(seed: int, index: int, camera: Camera | None = None,
                  rules: LabelRules | None = None, image: bool = True,
-                 randomize: int = 0) -> ObjectFrame:
+                 randomize: int = 0, car_look: str = "plain") -> ObjectFrame:
     """Frame ``index`` of the object data set of ``seed`` (a new street every frame).
 
     ``image=False`` skips shading (labels are identical; ``image`` is then None).
     ``randomize``: domain randomisation level 0..3 (``synth.randomize``; 0 draws nothing).
+    ``car_look``: ``plain`` or ``detailed`` cars (``synth.car_look``; the street is the same).
     """
     camera = camera or Camera.kitti()
     scene, pose, s = object_scene(seed, index)
+    if car_look == "detailed":
+        scene = replace(scene, agents=[replace(a, detailed=True) for a in scene.agents])
     shuffle = np.random.default_rng([seed, index, 2]) if randomize else None
     if shuffle is not None:
         scene, camera = randomize_scene(scene, camera, randomize, shuffle)
@@ -100,18 +104,20 @@ def _write_frame(kitti: KittiObjectRoot, index: int, frame: ObjectFrame, camera:
     write_calib(kitti.calib_path(fid), calib_for(frame.camera or camera))
 
 
-def _write_one(job: tuple[Path, int, int, Camera, int]) -> int:
-    out, seed, index, camera, randomize = job
+def _write_one(job: tuple[Path, int, int, Camera, int, str]) -> int:
+    out, seed, index, camera, randomize, car_look = job
     _write_frame(KittiObjectRoot(out), index,
-                 object_frame(seed, index, camera, randomize=randomize), camera)
+                 object_frame(seed, index, camera, randomize=randomize, car_look=car_look),
+                 camera)
     return index
 
 
-def _write_in_process(jobs: list[tuple[Path, int, int, Camera, int]]) -> Iterator[int]:
+def _write_in_process(jobs: list[tuple[Path, int, int, Camera, int, str]]) -> Iterator[int]:
     """One process: render frame i + 1 while a writer thread compresses and writes frame i."""
     def frames():
-        for out, seed, index, camera, randomize in jobs:
-            yield out, index, object_frame(seed, index, camera, randomize=randomize), camera
+        for out, seed, index, camera, randomize, car_look in jobs:
+            yield out, index, object_frame(seed, index, camera, randomize=randomize,
+                                           car_look=car_look), camera
 
     for _, index, _, _ in write_behind(
             frames(), lambda job: _write_frame(KittiObjectRoot(job[0]), *job[1:])):
@@ -128,13 +134,18 @@ def _map(jobs: list, workers: int, desc: str) -> Iterator:
 
 
 def write_object_set(out: str | Path, frames: int, seed: int, camera: Camera | None = None,
-                     workers: int = 1, randomize: int = 0) -> KittiObjectRoot:
+                     workers: int = 1, randomize: int = 0, car_look: str = "plain"
+                     ) -> KittiObjectRoot:
     """Write ``frames`` frames as a KITTI object root under ``out`` with a 70/30 split;
-    ``randomize`` is the domain randomisation level (``synth.randomize``)."""
+    ``randomize`` is the domain randomisation level (``synth.randomize``), ``car_look`` the
+    cars' (``synth.car_look``)."""
     if frames < 1:
         raise RoadsightError(f"--frames must be at least 1, not {frames}")
     if randomize not in LEVELS:
         raise RoadsightError(f"--randomize must be 0..3, not {randomize}")
+    if car_look not in CAR_LOOKS:
+        raise RoadsightError(f"--car-look must be one of {', '.join(CAR_LOOKS)}, not "
+                             f"{car_look!r}")
     if workers < 1:
         raise RoadsightError(f"--workers must be at least 1, not {workers}")
     camera = camera or Camera.kitti()
@@ -143,7 +154,7 @@ def write_object_set(out: str | Path, frames: int, seed: int, camera: Camera | N
     kitti = KittiObjectRoot(root)
     for folder in (kitti.image_dir, kitti.label_dir, kitti.calib_dir):
         folder.mkdir(parents=True, exist_ok=True)
-    jobs = [(root, seed, i, camera, randomize) for i in range(frames)]
+    jobs = [(root, seed, i, camera, randomize, car_look) for i in range(frames)]
     for _ in _map(jobs, workers, "synth object"):
         pass
     ids = [frame_id(i) for i in range(frames)]

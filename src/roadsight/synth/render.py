@@ -16,7 +16,7 @@ import numpy as np
 from roadsight.synth.camera import Camera
 from roadsight.synth.ground import ground_and_sky, noise_tiles
 from roadsight.synth.look import Look
-from roadsight.synth.mesh import FACADE, FOLIAGE, GLASS
+from roadsight.synth.mesh import FACADE, FOLIAGE, GLASS, GLOSS
 from roadsight.synth.raster import NEAR, Layer, Raster, rasterize
 from roadsight.synth.road import CameraPose, Road
 
@@ -126,7 +126,8 @@ def _textures(camera: Camera, raster: Raster, colour: np.ndarray) -> None:
         factor = np.where(leafy, _leaf_pattern(camera.height, camera.width)[r0:r1],
                           np.float32(1))
         colour[:, r0:r1] *= factor[None]
-    for f in np.flatnonzero(shown & ((raster.face_kind == FACADE) | (raster.face_kind == GLASS))):
+    kinds = raster.face_kind
+    for f in np.flatnonzero(shown & ((kinds == FACADE) | (kinds == GLASS) | (kinds == GLOSS))):
         x0, y0, x1, y1 = raster.face_box[f]
         region = (slice(y0, y1 + 1), slice(x0, x1 + 1))
         mine = raster.face[region] == f
@@ -136,6 +137,9 @@ def _textures(camera: Camera, raster: Raster, colour: np.ndarray) -> None:
         if raster.face_kind[f] == GLASS:
             t = np.clip((Y - y_top) / max(y_bottom - y_top, 1e-3), 0, 1)
             colour[(slice(None), *region)] *= np.where(mine, 1.5 - 0.9 * t, 1.0)[None]
+            continue
+        if raster.face_kind[f] == GLOSS:
+            colour[(slice(None), *region)] *= np.where(mine, _gloss(raster, f, Y), 1.0)[None]
             continue
         n, p0 = raster.face_normal[f], raster.face_point[f]
         if abs(n[1]) > 0.1:  # roofs and tops have no windows
@@ -157,6 +161,17 @@ def _textures(camera: Camera, raster: Raster, colour: np.ndarray) -> None:
         bright = (lit[0] + lit[1] + lit[2]) / 3 * 2.2 * (0.6 + 0.4 * ft[window])  # grey level
         for c, tint in enumerate((0.25, 0.3, 0.36)):
             block[c][window] = (tint * bright).astype(np.float32)
+
+
+def _gloss(raster: Raster, f: int, Y: np.ndarray) -> np.ndarray | np.float32:
+    """Gain of glossy paint at camera heights ``Y`` on face ``f``: roofs and bonnets mirror
+    the sky; a flank is bright down to its reflected horizon, about 40 % down, darker below
+    (the street it mirrors), which is what makes a real car body read as curved metal."""
+    if -raster.face_normal[f][1] > 0.6:
+        return np.float32(1.25)
+    y_top, y_bottom = raster.face_yrange[f]
+    t = np.clip((Y - y_top) / max(y_bottom - y_top, 1e-3), 0, 1)
+    return (1.3 - 0.6 * np.clip((t - 0.3) / 0.25, 0, 1) - 0.1 * t).astype(np.float32)
 
 
 def _sensor(image: np.ndarray, look: Look, rng: np.random.Generator) -> np.ndarray:

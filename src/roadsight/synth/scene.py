@@ -42,10 +42,11 @@ class Agent:
     phase: float = 0.0  # gait / pedal phase in [0, 1)
     group: int = -1
     track_id: int = -1
+    detailed: bool = False  # the detailed look where its class has one (synth.car_look)
 
     def mesh(self) -> Mesh:
         """Its mesh in the object-local frame at the current animation phase."""
-        return build(self.cls, self.dims, self.variant, self.palette, self.phase)
+        return build(self.cls, self.dims, self.variant, self.palette, self.phase, self.detailed)
 
     def corners_local(self) -> np.ndarray:
         h, w, ln = self.dims

@@ -14,6 +14,7 @@ import functools
 
 import numpy as np
 
+from roadsight.synth.car_look import detailed_car
 from roadsight.synth.mesh import (
     GLASS,
     Mesh,
@@ -303,13 +304,15 @@ def cyclist(dims, rng: np.random.Generator, phase: float) -> Mesh:
 BUILDERS = {"Car": car, "Van": van, "Truck": truck, "Pedestrian": pedestrian,
             "Person_sitting": person_sitting, "Cyclist": cyclist, "Tram": tram, "Misc": misc}
 ANIMATED = ("Pedestrian", "Cyclist")
+DETAILED = {"Car": detailed_car}  # classes with a detailed look (synth.car_look)
 
 
 @functools.cache
-def prototype(cls: str, variant: int, phase_bin: int) -> Mesh:
-    """A class's mesh at its mean dimensions, built once per (variant, animation phase)."""
+def prototype(cls: str, variant: int, phase_bin: int, detailed: bool = False) -> Mesh:
+    """A class's mesh at its mean dimensions, built once per (variant, animation phase, look)."""
     rng = np.random.default_rng([variant, list(BUILDERS).index(cls)])
-    return BUILDERS[cls](DIMENSIONS[cls][0], rng, phase_bin / N_PHASES)
+    builder = DETAILED[cls] if detailed else BUILDERS[cls]
+    return builder(DIMENSIONS[cls][0], rng, phase_bin / N_PHASES)
 
 
 def build_all_prototypes() -> int:
@@ -342,13 +345,15 @@ def sample_palette(cls: str, rng: np.random.Generator) -> np.ndarray:
     return np.clip(pal, 0.0, 1.0)
 
 
-def build(cls: str, dims, variant: int, palette: np.ndarray, phase: float = 0.0) -> Mesh:
+def build(cls: str, dims, variant: int, palette: np.ndarray, phase: float = 0.0,
+          detailed: bool = False) -> Mesh:
     """The mesh of a road user: a shared prototype stretched to ``dims`` (h, w, ln), painted.
 
     ``phase`` in [0, 1) animates walkers' gait and cyclists' pedals; other classes ignore it.
+    ``detailed``: the class's detailed look where it has one (``DETAILED``), else the plain one.
     """
     h0, w0, l0 = DIMENSIONS[cls][0]
     h, w, ln = dims
     pbin = int(phase * N_PHASES) % N_PHASES if cls in ANIMATED else 0
-    return prototype(cls, variant % N_VARIANTS, pbin).scaled((ln / l0, h / h0, w / w0)).painted(
-        palette)
+    mesh = prototype(cls, variant % N_VARIANTS, pbin, detailed and cls in DETAILED)
+    return mesh.scaled((ln / l0, h / h0, w / w0)).painted(palette)
