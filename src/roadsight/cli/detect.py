@@ -7,6 +7,7 @@ from pathlib import Path
 
 import click
 
+from roadsight.cli.detect_cv import cv
 from roadsight.cli.model_check import CheckedGroup, needs_task
 from roadsight.cli.paths import OutputPath
 from roadsight.core.errors import RoadsightError
@@ -314,3 +315,6 @@ def export(model_path: str, fmt: str, out: str, opset: int, int8: bool, calib: s
         quantize_int8(fp32, out, frames, model.input_size)
     click.echo(f"wrote {out} ({fmt} static INT8, opset {opset}, {len(frames)} calibration "
                f"frames)")
+
+
+group.add_command(cv)

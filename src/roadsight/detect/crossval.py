@@ -1,0 +1,181 @@
+"""Cross-validation over a few labelled real roots, scored once on the pooled out-of-fold results.
+
+Why this protocol (``roadsight detect cv``): with a handful of labelled frames of a camera there
+is no separate test set to spare, and one small fold is a poor score. The KITTI devkit's AP|R40
+cannot exceed ``100 (n - 1) / 40`` in a cell of n <= 40 objects, so scoring each fold apart
+caps and scatters the numbers. Here every root is held out once: a detector is trained on the
+other roots, predicts every frame of the held-out root, and all roots' out-of-fold result files
+are scored together in ONE KITTI evaluation against all the labels. No frame is ever scored by
+a model that trained on it. The same folds give the baseline row (the same recipe on the real
+frames alone, from scratch, same steps), so a recipe's number is always read next to it.
+
+``zero_shot`` scores instead, on every frame of every root, the preset's synthetic pretraining
+alone (``data.synthetic.pretrain_steps``, cached): it never saw a real frame.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, replace
+from pathlib import Path
+
+import numpy as np
+
+from roadsight.core.atomic import atomic_write_text
+from roadsight.core.errors import ConfigError, RoadsightError
+from roadsight.detect.config import DetectConfig
+from roadsight.formats.kitti_object import KittiObjectRoot, ObjectLabels, read_labels
+
+CLASSES = ("Car", "Pedestrian", "Cyclist")
+DIFFICULTIES = ("easy", "moderate", "hard")
+
+
+@dataclass
+class Fold:
+    """One fold: the roots a detector trains on and the root it predicts (never seen)."""
+
+    train: list[Path]
+    held_out: Path
+
+
+@dataclass
+class CrossValResult:
+    """The pooled evaluation (``KittiObjectResult``), objects per cell, and each fold's run."""
+
+    name: str
+    result: object
+    counts: dict[str, dict[str, int]]
+    folds: list[dict]
+
+    def ap(self, cls: str, difficulty: str) -> float:
+        cells = self.result.classes.get(cls)
+        return float(cells[difficulty].ap_r40) if cells else 0.0
+
+    def to_json_dict(self) -> dict:
+        return {"name": self.name, "counts": self.counts, "folds": self.folds,
+                "kitti": self.result.to_json_dict()}
+
+
+def fold_plan(roots: Sequence[str | Path]) -> list[Fold]:
+    """Leave-one-root-out folds; at least two roots, no root twice, no frame id twice."""
+    roots = [Path(r) for r in roots]
+    if len(roots) < 2:
+        raise RoadsightError("cross-validation needs at least two --data roots (each is held "
+                             "out once)")
+    if len({r.resolve() for r in roots}) != len(roots):
+        raise RoadsightError("a --data root is given twice")
+    seen: dict[str, Path] = {}
+    for root in roots:
+        for fid in KittiObjectRoot(root).frame_ids():
+            if fid in seen:
+                raise RoadsightError(f"frame id {fid} is in both {seen[fid]} and {root}: the "
+                                     "pooled evaluation needs unique frame ids")
+            seen[fid] = root
+    return [Fold([r for r in roots if r != held], held) for held in roots]
+
+
+def pooled_ground_truth(roots: Sequence[Path]) -> list[tuple[str, ObjectLabels]]:
+    """Every frame's labels of every root, as ``(frame id, labels)``."""
+    out = []
+    for root in roots:
+        kitti = KittiObjectRoot(root)
+        out += [(fid, read_labels(kitti.label_path(fid))) for fid in kitti.frame_ids()]
+    return out
+
+
+def object_counts(gt: Sequence[tuple[str, ObjectLabels]]) -> dict[str, dict[str, int]]:
+    """Objects the devkit counts per class and difficulty (its ``n_gt``; DontCare, too small
+    or too occluded ones excluded), found by scoring the labels themselves as detections."""
+    from roadsight.metrics.kitti_object import evaluate_arrays
+
+    labels = [labels for _, labels in gt]
+    det = [replace(lab, score=np.ones(len(lab))) for lab in labels]
+    result = evaluate_arrays(labels, det, classes=CLASSES)
+    return {c: {d: int(result.classes[c][d].n_gt) if c in result.classes else 0
+                for d in DIFFICULTIES} for c in CLASSES}
+
+
+def baseline_config(config: DetectConfig) -> DetectConfig:
+    """The same recipe on the real frames alone, from scratch: no synthetic frames, no
+    pretraining, the same steps, batch, augmentation (copy-paste of real crops included)."""
+    return replace(config, data=replace(config.data, synthetic=None))
+
+
+def predict_root(model_path: Path, root: Path, out_dir: Path, device: str = "cpu") -> int:
+    """Write ``model_path``'s result file for every frame of ``root`` into ``out_dir``."""
+    from roadsight.datasets.detection import DetectionFrames
+    from roadsight.detect.evaluate import predict_frames
+    from roadsight.detect.predictor import load_predictor
+    from roadsight.formats.kitti_object import write_results
+
+    predictor = load_predictor(model_path, device)
+    w, h = predictor.input_size[1], predictor.input_size[0]
+    frames = DetectionFrames(root, predictor.classes, [w, h], split="all")
+    rows = predict_frames(predictor, frames)
+    for fid, labels in zip(frames.frame_ids, rows, strict=True):
+        write_results(out_dir / f"{fid}.txt", labels)
+    return len(rows)
+
+
+def crossval(config: DetectConfig, roots: Sequence[str | Path], out: str | Path, *,
+             name: str = "run", zero_shot: bool = False, device: str = "cpu",
+             progress: bool = True) -> CrossValResult:
+    """Train fold by fold into ``out/fold-<k>/`` (a finished fold is reused), predict each
+    held-out root into ``out/data/``, score all of it once; writes ``out/cv.json``."""
+    from roadsight.detect.pretrain import pretrained_checkpoint
+    from roadsight.detect.train import train
+    from roadsight.metrics.kitti_object import evaluate_frames
+
+    folds = fold_plan(roots)
+    out = Path(out)
+    data = out / "data"
+    data.mkdir(parents=True, exist_ok=True)
+    runs = []
+    if zero_shot:
+        if config.data.synthetic is None or config.data.synthetic.pretrain_steps <= 0:
+            raise ConfigError("--zero-shot scores the preset's synthetic pretraining, but it "
+                              "has none (data.synthetic.pretrain_steps)")
+        start = time.perf_counter()
+        model = pretrained_checkpoint(config, device, progress)
+        wall = time.perf_counter() - start
+        for fold in folds:
+            n = predict_root(model, fold.held_out, data, device)
+            runs.append({"model": str(model), "trained_on": [], "scored": str(fold.held_out),
+                         "frames": n, "train_wall_s": round(wall, 1)})
+    for k, fold in enumerate([] if zero_shot else folds):
+        run_dir = out / f"fold-{k}"
+        last, done = run_dir / "checkpoints" / "last.pt", run_dir / "done.json"
+        if done.exists():
+            wall = json.loads(done.read_text())["train_wall_s"]
+        else:
+            start = time.perf_counter()
+            # An interrupted fold continues bit for bit (core.trainer) instead of restarting.
+            train(config, fold.train, run_dir, resume=last.exists(), device=device,
+                  progress=progress)
+            wall = round(time.perf_counter() - start, 1)
+            atomic_write_text(done, json.dumps({"train_wall_s": wall}))
+        n = predict_root(last, fold.held_out, data, device)
+        runs.append({"model": str(last), "trained_on": [str(r) for r in fold.train],
+                     "scored": str(fold.held_out), "frames": n, "train_wall_s": wall})
+    gt = pooled_ground_truth([f.held_out for f in folds])
+    result = evaluate_frames(gt, data, classes=CLASSES)
+    cv = CrossValResult(name, result, object_counts(gt), runs)
+    atomic_write_text(out / "cv.json", json.dumps(cv.to_json_dict(), indent=1))
+    return cv
+
+
+def markdown_table(rows: Sequence[CrossValResult]) -> str:
+    """One line per row: Car / Pedestrian / Cyclist AP|R40 E / M / H, objects per cell, the
+    slowest fold's training time."""
+    counts = rows[0].counts
+    objects = {c: " / ".join(str(counts[c][d]) for d in DIFFICULTIES) for c in CLASSES}
+    head = (["run"] + [f"{c} AP\\|R40 E / M / H ({objects[c]} objects)" for c in CLASSES]
+            + ["train min (per fold)"])
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    for row in rows:
+        cells = [" / ".join(f"{row.ap(c, d):.2f}" for d in DIFFICULTIES) for c in CLASSES]
+        minutes = ", ".join(f"{f['train_wall_s'] / 60:.1f}" for f in row.folds)
+        lines.append("| " + " | ".join([row.name, *cells, minutes]) + " |")
+    return "\n".join(lines)

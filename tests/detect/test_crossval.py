@@ -1,0 +1,127 @@
+"""Cross-validation over labelled roots: each root scored only by a model that never saw it,
+all out-of-fold results in one evaluation, the baseline on the same folds."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+from pathlib import Path
+
+import pytest
+
+from roadsight.core.config import apply_overrides
+from roadsight.core.errors import RoadsightError
+from roadsight.detect.config import DetectConfig
+from roadsight.detect.crossval import (
+    baseline_config,
+    crossval,
+    fold_plan,
+    markdown_table,
+    object_counts,
+    pooled_ground_truth,
+)
+from roadsight.formats.kitti_object import write_split
+from roadsight.metrics.kitti_object import evaluate_frames
+
+TINY_RUN = ["loop.steps=2", "loop.log_every=1", "loop.checkpoint_every=2", "loop.eval_every=0",
+            "optim.batch_size=2", "data.val_max_frames=1"]
+
+
+def renumbered(root: Path, first: int) -> Path:
+    """Give a tiny root's frames the ids first, first + 1, ... (KITTI roots of one camera
+    have distinct ids; the pooled evaluation needs them)."""
+    ids = []
+    for kind, ext in (("image_2", ".png"), ("label_2", ".txt")):
+        files = sorted((root / "training" / kind).glob(f"*{ext}"))
+        for i, path in enumerate(files):
+            path.rename(path.with_name(f"{first + i:06d}{ext}.tmp"))
+        for path in sorted((root / "training" / kind).glob("*.tmp")):
+            path.rename(path.with_suffix(""))
+    ids = [p.stem for p in sorted((root / "training" / "label_2").glob("*.txt"))]
+    write_split(root / "ImageSets" / "train.txt", ids)
+    write_split(root / "ImageSets" / "val.txt", ids)
+    return root
+
+
+@pytest.fixture
+def two_roots(tmp_path, kitti_root_factory) -> list[Path]:
+    a = kitti_root_factory(tmp_path / "a", 3, seed=1)
+    b = renumbered(kitti_root_factory(tmp_path / "b", 2, seed=2), 10)
+    return [a, b]
+
+
+def test_folds_hold_each_root_out_once_and_refuse_shared_ids(tmp_path, two_roots,
+                                                             kitti_root_factory) -> None:
+    a, b = two_roots
+    folds = fold_plan([a, b])
+    assert [(f.train, f.held_out) for f in folds] == [([b], a), ([a], b)]
+    with pytest.raises(RoadsightError, match="at least two --data roots"):
+        fold_plan([a])
+    with pytest.raises(RoadsightError, match="given twice"):
+        fold_plan([a, a])
+    clash = kitti_root_factory(tmp_path / "clash", 2, seed=3)
+    with pytest.raises(RoadsightError, match="frame id 000000 is in both"):
+        fold_plan([a, clash])
+
+
+def test_pooled_out_of_fold_results_are_scored_once(tmp_path, two_roots, tiny_config) -> None:
+    config = apply_overrides(dataclasses.replace(DetectConfig(), model=tiny_config()), TINY_RUN)
+    cv = crossval(config, two_roots, tmp_path / "cv", name="tiny", progress=False)
+    # Every frame of both roots has exactly one result file, from the fold that held it out.
+    assert sorted(p.stem for p in (tmp_path / "cv" / "data").glob("*.txt")) == [
+        "000000", "000001", "000002", "000010", "000011"]
+    assert [f["trained_on"] for f in cv.folds] == [[str(two_roots[1])], [str(two_roots[0])]]
+    assert [f["frames"] for f in cv.folds] == [3, 2]
+    # The one evaluation is the devkit's over all labels of both roots.
+    gt = pooled_ground_truth(two_roots)
+    again = evaluate_frames(gt, tmp_path / "cv" / "data", classes=("Car",))
+    assert again.classes["Car"]["moderate"].ap_r40 == pytest.approx(cv.ap("Car", "moderate"))
+    cars = sum(int((labels.type == "Car").sum()) for _, labels in gt)
+    # Every car is Moderate and Hard (25-44 px high, untruncated, unoccluded).
+    assert cv.counts["Car"]["moderate"] == cv.counts["Car"]["hard"] == cars
+    assert cv.counts["Pedestrian"]["moderate"] == 0
+    saved = json.loads((tmp_path / "cv" / "cv.json").read_text())
+    assert saved["counts"] == cv.counts and len(saved["folds"]) == 2
+    # A finished fold is reused, not retrained.
+    shutil.rmtree(tmp_path / "cv" / "data")
+    mtime = (tmp_path / "cv" / "fold-0" / "checkpoints" / "last.pt").stat().st_mtime_ns
+    crossval(config, two_roots, tmp_path / "cv", name="tiny", progress=False)
+    assert (tmp_path / "cv" / "fold-0" / "checkpoints" / "last.pt").stat().st_mtime_ns == mtime
+    table = markdown_table([cv])
+    easy = cv.counts["Car"]["easy"]
+    assert f"Car AP\\|R40 E / M / H ({easy} / {cars} / {cars} objects)" in table
+
+
+def test_object_counts_follow_the_devkit_difficulty_rules(two_roots) -> None:
+    """An object truncated by 45 % counts for Hard only (the devkit allows 15 / 30 / 50 %)."""
+    gt = pooled_ground_truth(two_roots)
+    fid, labels = gt[0]
+    labels = dataclasses.replace(labels, truncated=labels.truncated.copy())
+    car = int(list(labels.type).index("Car"))
+    labels.truncated[car] = 0.45
+    base = object_counts(gt)
+    changed = object_counts([(fid, labels), *gt[1:]])
+    assert changed["Car"]["moderate"] == base["Car"]["moderate"] - 1
+    assert changed["Car"]["hard"] == base["Car"]["hard"]
+
+
+def test_baseline_is_the_same_recipe_without_synthetic_frames() -> None:
+    from roadsight.detect.config import load_detect_config
+
+    preset = load_detect_config("kitti-fewshot-cpu")
+    base = baseline_config(preset)
+    assert preset.data.synthetic is not None and base.data.synthetic is None
+    assert base.loop == preset.loop and base.optim == preset.optim
+    assert base.data.augment == preset.data.augment and base.model == preset.model
+
+
+def test_cli_refuses_one_root_with_one_line(tiny_kitti, tmp_path, capsys) -> None:
+    from roadsight.cli.main import main
+
+    with pytest.raises(SystemExit) as stop:
+        main(["detect", "cv", "--data", str(tiny_kitti), "--out", str(tmp_path / "cv")])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err.strip()
+    assert "at least two --data roots" in err and len(err.splitlines()) == 1
+    assert not (tmp_path / "cv").exists()
