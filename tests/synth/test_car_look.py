@@ -55,3 +55,13 @@ def test_detailed_look_is_seeded(tmp_path) -> None:
 def test_unknown_car_look_is_refused(tmp_path) -> None:
     with pytest.raises(RoadsightError, match="--car-look must be one of plain, detailed"):
         write_object_set(tmp_path / "bad", 1, 0, SMALL, car_look="shiny")
+
+
+def test_a_preset_caches_detailed_cars_apart_and_plain_ones_where_they_were() -> None:
+    from roadsight.detect.config import SyntheticData
+    from roadsight.detect.synthetic_cache import cache_key
+
+    plain = SyntheticData(frames=300, randomize=3)
+    assert cache_key(plain) == "synth-object-r1-300f-seed0-rand3-624x188"
+    assert cache_key(SyntheticData(frames=300, randomize=3, car_look="detailed")) == (
+        "synth-object-r1-300f-seed0-rand3-624x188-cars-detailed")
