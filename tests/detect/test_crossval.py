@@ -20,6 +20,7 @@ from roadsight.detect.crossval import (
     markdown_table,
     object_counts,
     pooled_ground_truth,
+    table_of_files,
 )
 from roadsight.formats.kitti_object import write_split
 from roadsight.metrics.kitti_object import evaluate_frames
@@ -88,7 +89,8 @@ def test_pooled_out_of_fold_results_are_scored_once(tmp_path, two_roots, tiny_co
     mtime = (tmp_path / "cv" / "fold-0" / "checkpoints" / "last.pt").stat().st_mtime_ns
     crossval(config, two_roots, tmp_path / "cv", name="tiny", progress=False)
     assert (tmp_path / "cv" / "fold-0" / "checkpoints" / "last.pt").stat().st_mtime_ns == mtime
-    table = markdown_table([cv])
+    table = markdown_table([cv.to_json_dict()])
+    assert table_of_files([tmp_path / "cv"]) == table
     easy = cv.counts["Car"]["easy"]
     assert f"Car AP\\|R40 E / M / H ({easy} / {cars} / {cars} objects)" in table
 

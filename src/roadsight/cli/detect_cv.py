@@ -47,7 +47,7 @@ def cv(preset: str, data: tuple[str, ...], out: str, zero_shot: bool, baseline: 
     if baseline:
         rows.append(crossval(baseline_config(config), data, Path(out) / "baseline",
                              name="real frames alone, from scratch", device=device))
-    table = markdown_table(rows)
+    table = markdown_table([row.to_json_dict() for row in rows])
     atomic_write_text(Path(out) / "table.md", table + "\n")
     click.echo(rows[0].result.table())
     click.echo(table)

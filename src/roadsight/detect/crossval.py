@@ -50,8 +50,7 @@ class CrossValResult:
     folds: list[dict]
 
     def ap(self, cls: str, difficulty: str) -> float:
-        cells = self.result.classes.get(cls)
-        return float(cells[difficulty].ap_r40) if cells else 0.0
+        return _ap(self.to_json_dict(), cls, difficulty)
 
     def to_json_dict(self) -> dict:
         return {"name": self.name, "counts": self.counts, "folds": self.folds,
@@ -166,16 +165,35 @@ def crossval(config: DetectConfig, roots: Sequence[str | Path], out: str | Path,
     return cv
 
 
-def markdown_table(rows: Sequence[CrossValResult]) -> str:
-    """One line per row: Car / Pedestrian / Cyclist AP|R40 E / M / H, objects per cell, the
-    slowest fold's training time."""
-    counts = rows[0].counts
+def _ap(row: dict, cls: str, difficulty: str) -> float:
+    cells = row["kitti"]["classes"].get(cls)
+    return float(cells[difficulty]["ap_r40"] or 0.0) if cells else 0.0
+
+
+def markdown_table(rows: Sequence[dict]) -> str:
+    """One line per row (``CrossValResult.to_json_dict()``, i.e. a ``cv.json``): Car /
+    Pedestrian / Cyclist AP|R40 E / M / H, objects per cell in the head, each fold's
+    training minutes."""
+    counts = rows[0]["counts"]
     objects = {c: " / ".join(str(counts[c][d]) for d in DIFFICULTIES) for c in CLASSES}
     head = (["run"] + [f"{c} AP\\|R40 E / M / H ({objects[c]} objects)" for c in CLASSES]
             + ["train min (per fold)"])
     lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
     for row in rows:
-        cells = [" / ".join(f"{row.ap(c, d):.2f}" for d in DIFFICULTIES) for c in CLASSES]
-        minutes = ", ".join(f"{f['train_wall_s'] / 60:.1f}" for f in row.folds)
-        lines.append("| " + " | ".join([row.name, *cells, minutes]) + " |")
+        if row["counts"] != counts:
+            raise RoadsightError(f"{row['name']}: scored on other frames than {rows[0]['name']}")
+        cells = [" / ".join(f"{_ap(row, c, d):.2f}" for d in DIFFICULTIES) for c in CLASSES]
+        minutes = ", ".join(f"{f['train_wall_s'] / 60:.1f}" for f in row["folds"])
+        lines.append("| " + " | ".join([row["name"], *cells, minutes]) + " |")
     return "\n".join(lines)
+
+
+def table_of_files(paths: Sequence[str | Path]) -> str:
+    """:func:`markdown_table` of saved ``cv.json`` files (or folders holding one)."""
+    rows = []
+    for path in map(Path, paths):
+        path = path / "cv.json" if path.is_dir() else path
+        if not path.exists():
+            raise RoadsightError(f"{path}: no cv.json (run `roadsight detect cv` first)")
+        rows.append(json.loads(path.read_text()))
+    return markdown_table(rows)
