@@ -88,3 +88,34 @@ def test_compare_commands_refuse_bad_input_in_one_line(tiny_tracking: Path,
                      "--seqmap", str(KittiTrackingRoot(tiny_tracking).seqmap_path("val")),
                      "--out", str(tmp_path / "t")])
     assert code == 2 and "no detection folders" in err and len(err.strip().splitlines()) == 1
+
+
+def test_a_shared_training_cache_trains_the_same_weights(tiny_tracking: Path,
+                                                         tiny_detector_checkpoint: Path,
+                                                         tmp_path: Path) -> None:
+    """`video compare` builds one cache per seed for all variants: it must change nothing."""
+    import torch
+
+    from roadsight.core.checkpoint import load_checkpoint
+    from roadsight.core.config import apply_overrides
+    from roadsight.video.config import load_video_config
+    from roadsight.video.model import TemporalDetector
+    from roadsight.video.train import (
+        build_cache,
+        load_frozen_detector,
+        train,
+        train_clips,
+    )
+
+    config = apply_overrides(load_video_config("fd"), [*SMALL, "loop.steps=3", "seed=4"])
+    own, _ = train(config, tiny_detector_checkpoint, tiny_tracking, tmp_path / "own",
+                   progress=False, validate=False)
+    detector, detector_config = load_frozen_detector(tiny_detector_checkpoint)
+    cache = build_cache(config, TemporalDetector(detector, config.model),
+                        train_clips(config, detector_config, tiny_tracking), progress=False)
+    shared, _ = train(config, tiny_detector_checkpoint, tiny_tracking, tmp_path / "shared",
+                      progress=False, validate=False, cache=cache)
+    a, b = load_checkpoint(own.last_path)["model"], load_checkpoint(shared.last_path)["model"]
+    assert a.keys() == b.keys()
+    assert all(torch.equal(a[k], b[k]) for k in a)
+    assert not (tmp_path / "own" / "checkpoints" / "best.pt").exists()  # validate=False

@@ -113,3 +113,32 @@ def test_checkpoint_rebuilds_the_whole_model(make, tiny_detect_config, tmp_path:
     for frame in clip:
         torch.testing.assert_close(loaded(frame)[0]["scores"], model(frame)[0]["scores"])
     assert isinstance(build_from_config(config), TemporalDetector)
+
+
+@pytest.mark.parametrize("variant", ["FD", "convlstm"])
+def test_streaming_observed_frames_gives_what_streaming_gives(make, tiny_tracking: Path,
+                                                               variant: str) -> None:
+    """`video compare` scores every model on one set of observations: it must be exact."""
+    from roadsight.video.evaluate import observe_sequences, stream_observed, stream_sequences
+
+    model = make(variant)
+    sequences = ["0000", "0001"]  # two sequences: the state is reset between them
+    streamed = stream_sequences(model, tiny_tracking, sequences)
+    replayed = stream_observed(model, observe_sequences(model, tiny_tracking, sequences))
+    assert replayed.frame_ids == streamed.frame_ids
+    assert sum(len(d) for d in streamed.detections) > 0
+    for a, b in zip(replayed.detections, streamed.detections, strict=True):
+        assert list(a.type) == list(b.type)
+        assert torch.allclose(torch.as_tensor(a.bbox), torch.as_tensor(b.bbox), atol=1e-4)
+        assert torch.allclose(torch.as_tensor(a.score), torch.as_tensor(b.score), atol=1e-5)
+
+
+def test_observations_of_another_top_k_are_refused(make, tiny_tracking: Path) -> None:
+    from roadsight.core.errors import RoadsightError
+    from roadsight.video.evaluate import observe_sequences, stream_observed
+
+    observed = observe_sequences(make("FD"), tiny_tracking, ["0000"])
+    other = make("D")
+    other.config = dataclasses.replace(other.config, top_k=8)
+    with pytest.raises(RoadsightError, match="top_k=16"):
+        stream_observed(other, observed)

@@ -65,27 +65,51 @@ def gt_counts(stream) -> dict[str, int]:
             for cls in TABLE_CLASSES for d in DIFFICULTIES}
 
 
-def _score(model, data: str | Path, sequences: dict[str, int], device: str,
-           detections_dir: Path):
-    """Stream ``model`` once: per-frame AP result, FPS, the stream; detections written."""
-    from roadsight.video.evaluate import evaluate_stream, stream_sequences
+def _score(model, observed, detections_dir: Path, sequences: dict[str, int]):
+    """Score ``model`` on the val frames observed beforehand; detections written."""
+    from roadsight.video.evaluate import evaluate_stream, stream_observed
     from roadsight.video.predict import write_stream_result
 
-    stream = stream_sequences(model, data, list(sequences), device, sequences)
+    stream = stream_observed(model, observed)
     write_stream_result(stream, sequences, detections_dir)
-    return evaluate_stream(stream, model.detector.classes), stream.fps, stream
+    return evaluate_stream(stream, model.detector.classes)
+
+
+def _fps(model, data: str | Path, sequences: dict[str, int], device: str) -> float:
+    """FPS streamed for real (detector and temporal part, batch 1) on the first val sequence."""
+    from roadsight.video.evaluate import stream_sequences
+
+    first = next(iter(sequences))
+    return stream_sequences(model, data, [first], device, {first: sequences[first]}).fps
 
 
 def compare_variants(detector_path: str | Path, data: str | Path, out_dir: str | Path,
                      variants: Sequence[str] = VARIANTS, seeds: Sequence[int] = (0, 1, 2),
                      steps: int | None = None, overrides: Sequence[str] = (),
                      device: str = "cpu", progress: bool = True) -> dict[str, Any]:
-    """Train every variant for every seed, score all on the val split; writes compare.json."""
+    """Train every variant for every seed, score all on the val split; writes compare.json.
+
+    Work that does not depend on the variant is done once: the frozen detector observes the
+    val frames once (every model is scored on those observations, which gives the detections
+    streaming would give; FPS is streamed for real on the first val sequence), and the
+    variants of one seed share one training cache (``video.train.build_cache``). Seeds are
+    the outer loop, and compare.json is rewritten after each seed, so a run cut short still
+    leaves the table of the seeds it finished.
+    """
     from roadsight.core.checkpoint import load_model
     from roadsight.core.config import apply_overrides
     from roadsight.video.config import load_video_config
+    from roadsight.video.evaluate import evaluate_stream, observe_sequences, stream_sequences
     from roadsight.video.model import TemporalDetector, VideoModelConfig
-    from roadsight.video.train import load_frozen_detector, split_sequences, train
+    from roadsight.video.predict import write_stream_result
+    from roadsight.video.train import (
+        build_cache,
+        cache_key,
+        load_frozen_detector,
+        split_sequences,
+        train,
+        train_clips,
+    )
 
     if not variants:
         raise RoadsightError(f"give at least one variant to train ({', '.join(VARIANTS)})")
@@ -96,36 +120,54 @@ def compare_variants(detector_path: str | Path, data: str | Path, out_dir: str |
     if not seeds:
         raise RoadsightError("give at least one seed")
     out_dir = Path(out_dir)
-    detector, _ = load_frozen_detector(detector_path)
-    base_model = TemporalDetector(detector, VideoModelConfig(variant="base"))
-    probe = apply_overrides(load_video_config(PRESET_OF[variants[0]]), list(overrides))
+    detector, detector_config = load_frozen_detector(detector_path)
+
+    def config_of(variant: str, seed: int):
+        edits = [f"seed={seed}", *overrides] + ([f"loop.steps={steps}"] if steps else [])
+        return apply_overrides(load_video_config(PRESET_OF[variant]), edits)
+
+    probe = config_of(variants[0], seeds[0])
     val = split_sequences(data, probe.data.val_split)
-    base_result, base_fps, stream = _score(base_model, data, val, device,
-                                           out_dir / "detections" / "base")
+    base_model = TemporalDetector(detector, VideoModelConfig(variant="base"))
+    stream = stream_sequences(base_model, data, list(val), device, val, progress=progress)
+    write_stream_result(stream, val, out_dir / "detections" / "base")
+    base_result = evaluate_stream(stream, detector.classes)
     counts = gt_counts(stream)
-    scores = {"Base": VariantScores("Base", [], [float(base_result.map_r40)], [base_fps],
+    scores = {"Base": VariantScores("Base", [], [float(base_result.map_r40)], [stream.fps],
                                     {k: [v] for k, v in _cells(base_result).items()})}
-    budget = None
     for variant in variants:
-        entry = VariantScores(variant, [], [], [], {k: [] for k in counts})
-        for seed in seeds:
-            edits = [f"seed={seed}", *overrides] + ([f"loop.steps={steps}"] if steps else [])
-            config = apply_overrides(load_video_config(PRESET_OF[variant]), edits)
-            budget = config.loop.steps
+        scores[variant] = VariantScores(variant, [], [], [], {k: [] for k in counts})
+    observed: dict[tuple, Any] = {}  # (top_k, tap) -> the val frames' observations
+    for seed in seeds:
+        cache, key = None, None
+        for variant in variants:
+            config = config_of(variant, seed)
+            model = TemporalDetector(detector, config.model)
+            if config.data.cache_candidates and cache_key(config) != key:
+                cache, key = None, None  # free the previous seed's cache first
+                cache = build_cache(config, model, train_clips(config, detector_config, data),
+                                    device, progress)
+                key = cache_key(config)
             run = out_dir / "runs" / f"{variant}-s{seed}"
             result, _ = train(config, detector_path, data, run, device=device,
-                              progress=progress)
-            model = load_model(result.last_path, task="video")
-            scored, fps, _ = _score(model, data, val, device,
-                                    out_dir / "detections" / f"{variant}-s{seed}")
+                              progress=progress, validate=False,
+                              cache=cache if config.data.cache_candidates else None)
+            trained = load_model(result.last_path, task="video")
+            view = (trained.config.top_k, trained.tap)
+            if view not in observed:
+                observed[view] = observe_sequences(trained, data, list(val), device, val,
+                                                   progress)
+            scored = _score(trained, observed[view],
+                            out_dir / "detections" / f"{variant}-s{seed}", val)
+            entry = scores[variant]
             entry.seeds.append(int(seed))
             entry.map_r40.append(float(scored.map_r40))
-            entry.fps.append(fps)
-            for key, value in _cells(scored).items():
-                entry.cells[key].append(value)
-        scores[variant] = entry
-    summary = _summary(scores, counts, budget, list(val), list(seeds))
-    atomic_write_text(out_dir / "compare.json", json.dumps(summary, indent=2) + "\n")
+            entry.fps.append(_fps(trained, data, val, device))
+            for cell, value in _cells(scored).items():
+                entry.cells[cell].append(value)
+        summary = _summary(scores, counts, config.loop.steps, list(val),
+                           list(seeds[:seeds.index(seed) + 1]))
+        atomic_write_text(out_dir / "compare.json", json.dumps(summary, indent=2) + "\n")
     return summary
 
 

@@ -16,10 +16,12 @@ from pathlib import Path
 import torch
 from tqdm import tqdm
 
+from roadsight.core.errors import RoadsightError
 from roadsight.detect.evaluate import detections_to_labels, metrics_of
 from roadsight.detect.predictor import to_input
 from roadsight.formats.kitti_object import ObjectLabels, read_image
 from roadsight.formats.kitti_tracking import KittiTrackingRoot, object_frames
+from roadsight.video.candidates import FrameCandidates
 
 EVALUATED = ("Car", "Pedestrian", "Cyclist")
 
@@ -65,6 +67,80 @@ def stream_sequences(model, root: str | Path, sequences: Sequence[str], device: 
         found.append(detections_to_labels({k: v.cpu().numpy() for k, v in detection.items()},
                                           classes))
     return StreamResult(ids, gt, found, seconds)
+
+
+@dataclass
+class ObservedFrames:
+    """The frozen detector's observation of every frame of some sequences, made once.
+
+    ``observations[i]`` is ``model.observe`` of frame ``frame_ids[i]`` (float32, on the CPU),
+    ``sizes[i]`` its original (height, width): what ``stream_observed`` replays into any
+    temporal model built on the same detector with the same ``top_k`` and tap.
+    """
+
+    frame_ids: list[str]
+    gt: list[ObjectLabels]
+    observations: list[FrameCandidates]
+    sizes: list[tuple[int, int]]
+    top_k: int
+    tap: str
+
+
+@torch.no_grad()
+def observe_sequences(model, root: str | Path, sequences: Sequence[str], device: str = "cpu",
+                      n_frames: dict[str, int] | None = None, progress: bool = False,
+                      ) -> ObservedFrames:
+    """``model.observe`` of every frame of ``sequences``, read as ``stream_sequences`` reads."""
+    root = KittiTrackingRoot(root)
+    model.eval().to(device)
+    size = tuple(model.detector.input_size)
+    ids, gt, seen, sizes = [], [], [], []
+    for name, labels in tqdm(object_frames(root, sequences, n_frames), desc="observe",
+                             disable=not progress, leave=False):
+        seq, _, number = name.rpartition("_")
+        rgb = read_image(root.image_path(seq, int(number)))
+        obs = model.observe(to_input([rgb], size).to(device))
+        seen.append(FrameCandidates(boxes=obs.boxes.cpu(), scores=obs.scores.cpu(),
+                                    features=obs.features.cpu(), stride=obs.stride,
+                                    image_size=obs.image_size))
+        ids.append(name)
+        gt.append(labels)
+        sizes.append(tuple(rgb.shape[:2]))
+    return ObservedFrames(ids, gt, seen, sizes, model.config.top_k, model.tap)
+
+
+@torch.no_grad()
+def stream_observed(model, observed: ObservedFrames, device: str = "cpu") -> StreamResult:
+    """``stream_sequences`` on frames observed beforehand: the same detections, less work.
+
+    ``seconds`` counts only the temporal part and post-processing (the detector's share was
+    paid once in ``observe_sequences``), so measure FPS with ``stream_sequences``.
+    """
+    if (model.config.top_k, model.tap) != (observed.top_k, observed.tap):
+        raise RoadsightError(f"frames observed with top_k={observed.top_k}, tap "
+                             f"{observed.tap!r}; this model needs top_k={model.config.top_k}, "
+                             f"tap {model.tap!r}")
+    model.eval().to(device)
+    classes = model.detector.classes
+    found, seconds, current = [], 0.0, None
+    for name, obs, size in zip(observed.frame_ids, observed.observations, observed.sizes,
+                               strict=True):
+        seq = name.rpartition("_")[0]
+        if seq != current:
+            model.reset()
+            current = seq
+        start = time.perf_counter()
+        detection = model.forward_observed(_to(obs, device), [size])[0]
+        seconds += time.perf_counter() - start
+        found.append(detections_to_labels({k: v.cpu().numpy() for k, v in detection.items()},
+                                          classes))
+    return StreamResult(list(observed.frame_ids), list(observed.gt), found, seconds)
+
+
+def _to(obs: FrameCandidates, device: str) -> FrameCandidates:
+    return FrameCandidates(boxes=obs.boxes.to(device), scores=obs.scores.to(device),
+                           features=obs.features.to(device), stride=obs.stride,
+                           image_size=obs.image_size)
 
 
 def evaluate_stream(result: StreamResult, classes: Sequence[str]):

@@ -150,8 +150,18 @@ class TemporalDetector(nn.Module):
         if self.config.variant == "base":
             return self.detector(images, original_sizes=original_sizes)
         sizes = original_sizes or [tuple(images.shape[-2:])] * images.shape[0]
-        outputs, self._state = self.frame(images, self._state)
-        return self.detections(outputs, sizes)
+        return self.forward_observed(self.observe(images), sizes)
+
+    @torch.no_grad()
+    def forward_observed(self, candidates: FrameCandidates,
+                         original_sizes: list[tuple[int, int]]) -> list[dict[str, Tensor]]:
+        """``forward`` on an observation already made (``observe(images)``), same result.
+
+        The frozen detector's part is the same for every model built on it, so scoring many
+        temporal models on one val split can observe each frame once (``video.compare``).
+        """
+        outputs, self._state = self.refine(candidates, self._state)
+        return self.detections(outputs, original_sizes)
 
 
 def build_temporal(detector_config: dict[str, Any], video: VideoModelConfig) -> TemporalDetector:

@@ -102,28 +102,56 @@ def clip_loss(model: TemporalDetector, batch, slot_loss: SlotLoss,
     return totals
 
 
+def train_clips(config: VideoConfig, detector_config: dict[str, Any],
+                data: str | Path) -> TrackingClips:
+    """The clips of ``data``'s train split that ``config`` trains on."""
+    train_seqs = split_sequences(data, config.data.train_split)
+    m = detector_config.get("model", detector_config)
+    return TrackingClips(data, list(train_seqs), m["classes"], m["input_size"],
+                         config.data.clip_length, train_seqs, config.data.cache_mb)
+
+
+def build_cache(config: VideoConfig, model: TemporalDetector, clips: TrackingClips,
+                device: str = "cpu", progress: bool = True) -> CandidateCache:
+    """The cached observations ``config`` trains on (``data.cached_views`` views of ``clips``).
+
+    It depends on the seed, ``config.data`` and the model's frozen part only (``cache_key``),
+    so the variants of one seed can share one (``video.compare``).
+    """
+    return CandidateCache(model, clips, device, progress, views=config.data.cached_views,
+                          augment=config.data.augment, seed=config.seed)
+
+
+def cache_key(config: VideoConfig) -> tuple:
+    """What a ``build_cache`` result depends on besides the detector and the data root."""
+    return (config.seed, repr(config.data), config.model.top_k, config.model.tap)
+
+
 def train(config: VideoConfig, detector_path: str | Path, data: str | Path,
           run_dir: str | Path, *, resume: bool = False, device: str = "cpu",
-          progress: bool = True) -> tuple[FitResult, dict[str, Any]]:
-    """Train ``config.model.variant`` on ``data``'s train split; evaluate on its val split."""
+          progress: bool = True, cache: CandidateCache | None = None,
+          validate: bool = True) -> tuple[FitResult, dict[str, Any]]:
+    """Train ``config.model.variant`` on ``data``'s train split; evaluate on its val split.
+
+    ``cache``: a ``build_cache`` result made for a config with this ``cache_key`` (else it is
+    built here when ``data.cache_candidates``); ``validate=False`` skips the val evaluation
+    at the end (a caller that scores the model itself).
+    """
     if config.model.variant == "base":
         raise RoadsightError("variant 'base' is the detector alone: nothing to train "
                              "(use `roadsight video val` to score it)")
     seed_everything(config.seed)
     detector, detector_config = load_frozen_detector(detector_path)
     model = TemporalDetector(detector, config.model)
-    train_seqs = split_sequences(data, config.data.train_split)
     val_seqs = split_sequences(data, config.data.val_split)
     full = {**config_to_dict(replace(config)), "detector": detector_config,
             "detector_checkpoint": str(detector_path)}
     if resume:
         check_resume(run_dir, full)
-    m = detector_config.get("model", detector_config)
-    clips = TrackingClips(data, list(train_seqs), m["classes"], m["input_size"],
-                          config.data.clip_length, train_seqs, config.data.cache_mb)
+    clips = cache.clips if cache is not None else train_clips(config, detector_config, data)
     if config.data.cache_candidates:
-        cache = CandidateCache(model, clips, device, progress, views=config.data.cached_views,
-                               augment=config.data.augment, seed=config.seed)
+        if cache is None:
+            cache = build_cache(config, model, clips, device, progress)
         batches = CachedClipBatches(cache, config.optim.batch_size, config.seed)
     else:
         batches = ClipBatches(clips, config.optim.batch_size, config.seed, config.data.augment)
@@ -139,6 +167,7 @@ def train(config: VideoConfig, detector_path: str | Path, data: str | Path,
                  scheduler=scheduler,
                  config=full, loop=config.loop, batch_at=batches,
                  loss_at=lambda net, batch: clip_loss(net, batch, config.loss, device),
-                 evaluate=evaluate, best_key="map_r40", resume=resume, device=device,
+                 evaluate=evaluate if validate else None,
+                 best_key="map_r40" if validate else None, resume=resume, device=device,
                  progress=progress)
     return result, full
