@@ -119,3 +119,34 @@ def test_a_shared_training_cache_trains_the_same_weights(tiny_tracking: Path,
     assert a.keys() == b.keys()
     assert all(torch.equal(a[k], b[k]) for k in a)
     assert not (tmp_path / "own" / "checkpoints" / "best.pt").exists()  # validate=False
+
+
+def test_a_cache_lent_plain_frames_equals_one_built_from_scratch(
+        tiny_tracking: Path, tiny_detector_checkpoint: Path) -> None:
+    import torch
+
+    from roadsight.core.config import apply_overrides
+    from roadsight.video.config import load_video_config
+    from roadsight.video.model import TemporalDetector
+    from roadsight.video.train import build_cache, load_frozen_detector, train_clips
+
+    detector, detector_config = load_frozen_detector(tiny_detector_checkpoint)
+
+    def cache(seed: int, lender=None):
+        config = apply_overrides(load_video_config("fd"), [*SMALL, f"seed={seed}"])
+        return build_cache(config, TemporalDetector(detector, config.model),
+                           train_clips(config, detector_config, tiny_tracking),
+                           progress=False, plain_from=lender)
+
+    first = cache(0)
+    lent, fresh = cache(1, lender=first), cache(1)
+    assert lent.frames.keys() == fresh.frames.keys()
+    assert {k[2] for k in fresh.frames} == {0, 1}
+    for key, obs in fresh.frames.items():
+        assert torch.equal(lent.frames[key].features, obs.features)
+        assert torch.equal(lent.frames[key].target["boxes"], obs.target["boxes"])
+    # view 0 was lent (the same objects), view 1 was observed for seed 1 (not seed 0's)
+    plain = next(k for k in fresh.frames if k[2] == 0)
+    augmented = next(k for k in fresh.frames if k[2] == 1)
+    assert lent.frames[plain] is first.frames[plain]
+    assert not torch.equal(first.frames[augmented].features, lent.frames[augmented].features)

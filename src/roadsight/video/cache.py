@@ -53,12 +53,14 @@ class CandidateCache:
     """Observations and targets of every frame of ``clips``' sequences in ``views`` views.
 
     ``views=1`` caches the plain frames only; more views need ``augment`` (see the module
-    docstring). CPU tensors, keyed by (sequence, frame, view).
+    docstring). CPU tensors, keyed by (sequence, frame, view). ``plain_from``: a cache of the
+    same clips and frozen part made for another seed, whose view 0 (the plain frames, the
+    same for every seed) is reused instead of observed again.
     """
 
     def __init__(self, model, clips: TrackingClips, device: str = "cpu",
                  progress: bool = True, views: int = 1, augment: AugmentConfig | None = None,
-                 seed: int = 0) -> None:
+                 seed: int = 0, plain_from: CandidateCache | None = None) -> None:
         if views < 1:
             raise RoadsightError(f"data.cached_views must be at least 1, not {views}")
         if views > 1 and augment is None:
@@ -69,6 +71,12 @@ class CandidateCache:
         self.stride, self.image_size = 0, (clips.height, clips.width)
         wanted = sorted({(seq, start + t, v) for seq, start in clips.starts
                          for t in range(clips.clip_length) for v in range(views)})
+        if plain_from is not None:
+            # view 0 does not depend on the seed: take it from another seed's cache
+            known = {k: o for k, o in plain_from.frames.items() if k[2] == 0}
+            self.frames.update((k, known[k]) for k in wanted if k in known)
+            self.stride = plain_from.stride
+            wanted = [k for k in wanted if k not in self.frames]
         model.eval().to(device)
         with torch.no_grad():
             for seq, frame, view in tqdm(wanted, desc="cache detector outputs",

@@ -144,10 +144,11 @@ def compare_variants(detector_path: str | Path, data: str | Path, out_dir: str |
             config = config_of(variant, seed)
             model = TemporalDetector(detector, config.model)
             if config.data.cache_candidates and cache_key(config) != key:
-                cache, key = None, None  # free the previous seed's cache first
+                lend = cache if key is not None and key[1:] == cache_key(config)[1:] else None
+                cache = None  # the previous seed's cache lives on only as the lender
                 cache = build_cache(config, model, train_clips(config, detector_config, data),
-                                    device, progress)
-                key = cache_key(config)
+                                    device, progress, plain_from=lend)
+                key, lend = cache_key(config), None
             run = out_dir / "runs" / f"{variant}-s{seed}"
             result, _ = train(config, detector_path, data, run, device=device,
                               progress=progress, validate=False,
@@ -162,7 +163,8 @@ def compare_variants(detector_path: str | Path, data: str | Path, out_dir: str |
             entry = scores[variant]
             entry.seeds.append(int(seed))
             entry.map_r40.append(float(scored.map_r40))
-            entry.fps.append(_fps(trained, data, val, device))
+            if not entry.fps:  # a property of the architecture, not of the seed
+                entry.fps.append(_fps(trained, data, val, device))
             for cell, value in _cells(scored).items():
                 entry.cells[cell].append(value)
         summary = _summary(scores, counts, config.loop.steps, list(val),

@@ -112,18 +112,21 @@ def train_clips(config: VideoConfig, detector_config: dict[str, Any],
 
 
 def build_cache(config: VideoConfig, model: TemporalDetector, clips: TrackingClips,
-                device: str = "cpu", progress: bool = True) -> CandidateCache:
+                device: str = "cpu", progress: bool = True,
+                plain_from: CandidateCache | None = None) -> CandidateCache:
     """The cached observations ``config`` trains on (``data.cached_views`` views of ``clips``).
 
     It depends on the seed, ``config.data`` and the model's frozen part only (``cache_key``),
-    so the variants of one seed can share one (``video.compare``).
+    so the variants of one seed can share one (``video.compare``); ``plain_from``, a cache
+    whose key differs only in the seed, lends its plain frames (``CandidateCache``).
     """
     return CandidateCache(model, clips, device, progress, views=config.data.cached_views,
-                          augment=config.data.augment, seed=config.seed)
+                          augment=config.data.augment, seed=config.seed, plain_from=plain_from)
 
 
 def cache_key(config: VideoConfig) -> tuple:
-    """What a ``build_cache`` result depends on besides the detector and the data root."""
+    """What a ``build_cache`` result depends on besides the detector and the data root:
+    ``(seed, ...)``; two keys equal but for the seed share their plain frames."""
     return (config.seed, repr(config.data), config.model.top_k, config.model.tap)
 
 
