@@ -185,3 +185,51 @@ def test_unknown_tracker_parameter_is_a_user_error() -> None:
         build_tracker("sort", high_score=0.2)
     with pytest.raises(RoadsightError, match="unknown tracker"):
         build_tracker("deepsort")
+
+
+def _with_second_box(shift: float, second_score: float, n_frames: int = 8) -> set[int]:
+    """A tracked car (score 0.9) gains from frame 2 on a second box ``shift`` px beside it;
+    the ids reported over the sequence."""
+    tracker = ByteTracker()
+    reported: set[int] = set()
+    for t in range(n_frames):
+        car = _box(100 + 4 * t)
+        frame = _frame(car) if t < 2 else _frame(car, car + [shift, 0, shift, 0],
+                                                  scores=[0.9, second_score])
+        reported |= set(tracker.update(*frame).track_id.tolist())
+    return reported
+
+
+def test_a_lower_scored_second_box_on_a_tracked_car_starts_no_track() -> None:
+    """What NMS leaves of a rescored candidate beside a car (IoU 0.33 here) is not a car."""
+    assert _with_second_box(40, 0.7) == {0}
+    # not beside it (IoU 0.23 < 0.3): another object, tracked
+    assert _with_second_box(50, 0.7) == {0, 1}
+    # scored above the tracked box: the detector is surer of it, so it is not a leftover
+    assert _with_second_box(40, 0.95) == {0, 1}
+    # the rule off (only identical boxes count): the old behaviour, a false track
+    off = ByteTracker(ByteTrackConfig(birth_overlap=1.0))
+    ids: set[int] = set()
+    for t in range(8):
+        car = _box(100 + 4 * t)
+        frame = _frame(car) if t < 2 else _frame(car, car + [40, 0, 40, 0], scores=[0.9, 0.7])
+        ids |= set(off.update(*frame).track_id.tolist())
+    assert ids == {0, 1}
+
+
+def test_reported_box_is_the_matched_detection_or_the_filter_posterior() -> None:
+    def run(report_box: str) -> list[np.ndarray]:
+        tracker = ByteTracker(ByteTrackConfig(report_box=report_box))
+        # a car that accelerates: the filter lags the box it is given
+        return [tracker.update(*_frame(_box(100 + t * t))).boxes for t in range(8)]
+    for t, boxes in enumerate(run("detection")):
+        np.testing.assert_array_equal(boxes, [_box(100 + t * t)])
+    lagging = run("filter")
+    assert not np.allclose(lagging[-1], [_box(100 + 49)], atol=0.5)
+
+
+def test_unknown_report_box_is_a_config_error() -> None:
+    from roadsight.core.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="report_box"):
+        build_tracker("bytetrack", report_box="posterior")

@@ -18,25 +18,38 @@ Per frame, in this order (each rule is marked where it is implemented below):
    ``tentative_iou``; an unmatched tentative track is dropped (a one-frame false positive).
 6. Remaining detections with score >= ``new_track_score`` start tentative tracks; a track is
    confirmed after ``min_hits`` consecutive hits (immediately in a sequence's first frame).
+   **One object, one track**: a leftover that overlaps, by IoU >= ``birth_overlap``, a
+   detection of its class that a track holds in this frame *and scored higher* is taken for
+   that object's second box (what NMS leaves standing below its IoU threshold) and starts
+   nothing. Learned temporal detectors (the F&D model's rescored candidates) emit such boxes
+   beside most cars; every one of them became a short false track. The default, 0.3, is the
+   association gate: a box that close to a tracked one would be matched to it, were it free.
 7. A confirmed track that is re-found after a gap of g > 1 frames is **re-updated along a
    virtual path** (OC-SORT's ORU): from the filter state at its last observation, predict and
    update g times with boxes interpolated linearly to the new observation. This removes the
    velocity error accumulated while coasting, which otherwise breaks the next frames' matches.
 8. An unmatched confirmed track becomes lost; it is deleted after ``lost_buffer`` missed frames.
 
-Reported per frame: confirmed tracks matched in that frame, with the filter's posterior box.
+Reported per frame: confirmed tracks matched in that frame, with the box of the detection
+they matched (``report_box="detection"``) or the filter's posterior (``"filter"``). The
+filter exists to predict where to look; in the frame it is matched, the detection is the
+better estimate of the box, for learned detections and for label-like ones alike (the
+posterior lags a box that changes size, and its smoothing is tuned for association).
 Every association is also gated by class: a track keeps one class for its whole life.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
+from roadsight.core.errors import ConfigError
 from roadsight.track.association import assign, class_gated_iou
 from roadsight.track.kalman import XyahMotion
 from roadsight.track.state import FrameTracks, TableTracker
+
+REPORT_BOXES = ("detection", "filter")
 
 
 @dataclass(frozen=True)
@@ -55,6 +68,13 @@ class ByteTrackConfig:
     virtual_reupdate: bool = True
     min_hits: int = 2
     lost_buffer: int = 30
+    birth_overlap: float = 0.3
+    report_box: str = "detection"
+
+    def __post_init__(self) -> None:
+        if self.report_box not in REPORT_BOXES:
+            raise ConfigError(f"report_box must be one of {', '.join(REPORT_BOXES)}, "
+                              f"not {self.report_box!r}")
 
 
 class ByteTracker(TableTracker):
@@ -131,12 +151,27 @@ class ByteTracker(TableTracker):
         if not keep.all():
             self.tracks = t.select(keep)
 
-        # 6. births from confident leftovers
-        born = high[scores[high] >= cfg.new_track_score]
+        # 6. births from confident leftovers that are not a tracked object's second box
+        born = self._not_second_boxes(high[scores[high] >= cfg.new_track_score],
+                                      det, boxes, scores, classes)
         self._start_tracks(boxes[born], scores[born], classes[born], born,
                            confirmed=self.frame == 0 or cfg.min_hits <= 1)
         t = self.tracks
-        return self._report(t.confirmed & (t.detection >= 0), classes.dtype)
+        shown = t.confirmed & (t.detection >= 0)
+        frame = self._report(shown, classes.dtype)
+        if cfg.report_box == "detection":
+            frame = replace(frame, boxes=boxes[t.detection[shown]])
+        return frame
+
+    def _not_second_boxes(self, candidates: np.ndarray, held: np.ndarray, boxes: np.ndarray,
+                          scores: np.ndarray, classes: np.ndarray) -> np.ndarray:
+        """``candidates`` less those overlapping a higher-scored held detection (rule 6)."""
+        if len(candidates) == 0 or len(held) == 0:
+            return candidates
+        overlap = class_gated_iou(boxes[held], classes[held], boxes[candidates],
+                                  classes[candidates])
+        overlap[scores[held][:, None] <= scores[candidates][None, :]] = 0.0
+        return candidates[overlap.max(0) < self.config.birth_overlap]
 
     def _observe(self, rows: np.ndarray, det: np.ndarray, boxes: np.ndarray) -> None:
         """Kalman update of the matched ``rows`` in place (7. a virtual path after a gap)."""
