@@ -2,7 +2,11 @@
 
 One run answers "is the temporal gain real?": each variant (D, F, FD, ConvLSTM) is trained
 once per seed on the same frozen detector, the same sequences and the same number of steps,
-then streamed online over the val sequences. Base is the detector alone, so it has no seed.
+then run online over the val sequences. Base is the detector alone, so it has no seed.
+The frozen detector's share of that work is the same for every model, so it is done once:
+the val frames are observed once and every model is replayed on those observations (the
+same detections as streaming, tested), and the variants of one seed share one training
+cache. FPS is still streamed for real, detector included, once per variant.
 Cells are mean ± std over seeds (sample std, ddof=1), and each variant's mAP gain over Base is
 set against its own seed-to-seed spread: a gain smaller than the spread is not evidence.
 
