@@ -194,7 +194,7 @@ def _with_second_box(shift: float, second_score: float, n_frames: int = 8) -> se
     reported: set[int] = set()
     for t in range(n_frames):
         car = _box(100 + 4 * t)
-        frame = _frame(car) if t < 2 else _frame(car, car + [shift, 0, shift, 0],
+        frame = _frame(car) if t < 2 else _frame(car, car + np.array([shift, 0, shift, 0]),
                                                   scores=[0.9, second_score])
         reported |= set(tracker.update(*frame).track_id.tolist())
     return reported
@@ -212,7 +212,8 @@ def test_a_lower_scored_second_box_on_a_tracked_car_starts_no_track() -> None:
     ids: set[int] = set()
     for t in range(8):
         car = _box(100 + 4 * t)
-        frame = _frame(car) if t < 2 else _frame(car, car + [40, 0, 40, 0], scores=[0.9, 0.7])
+        frame = (_frame(car) if t < 2
+                 else _frame(car, car + np.array([40, 0, 40, 0]), scores=[0.9, 0.7]))
         ids |= set(off.update(*frame).track_id.tolist())
     assert ids == {0, 1}
 
