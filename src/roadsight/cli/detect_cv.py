@@ -14,7 +14,8 @@ CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
 @click.command("cv", context_settings=CONTEXT)
 @click.option("--config", "preset", default="kitti-fewshot-cpu", show_default=True,
               help="Preset name from configs/detect or a YAML path.")
-@click.option("--data", required=True, multiple=True, type=click.Path(file_okay=False),
+@click.option("--data", required=True, multiple=True,
+              type=click.Path(exists=True, file_okay=False),
               help="KITTI object root (two or more): each is held out once, the detector "
                    "trained on the others predicts all its frames.")
 @click.option("--out", required=True, type=OutputPath(file_okay=False),
