@@ -11,6 +11,7 @@ import os
 from pathlib import Path
 
 import pytest
+import torch
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 SHARED_DATA = REPO_ROOT.parent / "shared" / "data"
@@ -69,3 +70,12 @@ def write_bar_log():
         return folder / "driving_log.csv"
 
     return write
+
+
+@pytest.fixture()
+def one_torch_thread():
+    """One torch thread for tiny models: more only add overhead on the shared test cores."""
+    threads = torch.get_num_threads()
+    torch.set_num_threads(1)
+    yield
+    torch.set_num_threads(threads)

@@ -8,7 +8,6 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-import torch
 import yaml
 
 from roadsight.demo.runner import StageOutcome
@@ -17,13 +16,7 @@ from roadsight.drive.models import TABLE_ROWS
 from roadsight.formats.udacity import read_driving_log
 from roadsight.report.html import Report
 
-
-@pytest.fixture(autouse=True)
-def one_thread():
-    threads = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(threads)
+pytestmark = pytest.mark.usefixtures("one_torch_thread")
 
 
 @pytest.fixture(scope="module")
