@@ -13,7 +13,7 @@ public forward does not return.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import torch
 import torch.nn.functional as F
@@ -40,6 +40,12 @@ class FrameCandidates:
     @property
     def num_slots(self) -> int:
         return int(self.boxes.shape[1])
+
+    def to(self, device: str | torch.device) -> FrameCandidates:
+        """The same candidates with their tensors on ``device``."""
+        return replace(self, boxes=self.boxes.to(device),
+                       scores=self.scores.to(device),
+                       features=self.features.to(device))
 
 
 def top_k_candidates(boxes: Tensor, scores: Tensor, k: int) -> tuple[Tensor, Tensor]:

@@ -40,6 +40,16 @@ class StreamResult:
         return len(self.frame_ids) / self.seconds if self.seconds else 0.0
 
 
+def _frames(root: KittiTrackingRoot, sequences: Sequence[str], n_frames: dict[str, int] | None,
+            size: tuple[int, int], device: str, desc: str, progress: bool):
+    """Every frame of ``sequences`` in order: (name, labels, decoded RGB, network input)."""
+    for name, labels in tqdm(object_frames(root, sequences, n_frames), desc=desc,
+                             disable=not progress, leave=False):
+        seq, _, number = name.rpartition("_")
+        rgb = read_image(root.image_path(seq, int(number)))
+        yield name, labels, rgb, to_input([rgb], size).to(device)
+
+
 @torch.no_grad()
 def stream_sequences(model, root: str | Path, sequences: Sequence[str], device: str = "cpu",
                      n_frames: dict[str, int] | None = None, progress: bool = False,
@@ -50,15 +60,13 @@ def stream_sequences(model, root: str | Path, sequences: Sequence[str], device: 
     classes = model.detector.classes
     size = tuple(model.detector.input_size)
     ids, gt, found, seconds = [], [], [], 0.0
-    frames = object_frames(root, sequences, n_frames)
     current = None
-    for name, labels in tqdm(frames, desc="stream", disable=not progress, leave=False):
-        seq, _, number = name.rpartition("_")
+    for name, labels, rgb, images in _frames(root, sequences, n_frames, size, device,
+                                             "stream", progress):
+        seq = name.rpartition("_")[0]
         if seq != current:
             model.reset()
             current = seq
-        rgb = read_image(root.image_path(seq, int(number)))
-        images = to_input([rgb], size).to(device)
         start = time.perf_counter()
         detection = model(images, original_sizes=[rgb.shape[:2]])[0]
         seconds += time.perf_counter() - start
@@ -95,14 +103,9 @@ def observe_sequences(model, root: str | Path, sequences: Sequence[str], device:
     model.eval().to(device)
     size = tuple(model.detector.input_size)
     ids, gt, seen, sizes = [], [], [], []
-    for name, labels in tqdm(object_frames(root, sequences, n_frames), desc="observe",
-                             disable=not progress, leave=False):
-        seq, _, number = name.rpartition("_")
-        rgb = read_image(root.image_path(seq, int(number)))
-        obs = model.observe(to_input([rgb], size).to(device))
-        seen.append(FrameCandidates(boxes=obs.boxes.cpu(), scores=obs.scores.cpu(),
-                                    features=obs.features.cpu(), stride=obs.stride,
-                                    image_size=obs.image_size))
+    for name, labels, rgb, images in _frames(root, sequences, n_frames, size, device,
+                                             "observe", progress):
+        seen.append(model.observe(images).to("cpu"))
         ids.append(name)
         gt.append(labels)
         sizes.append(tuple(rgb.shape[:2]))
@@ -130,17 +133,11 @@ def stream_observed(model, observed: ObservedFrames, device: str = "cpu") -> Str
             model.reset()
             current = seq
         start = time.perf_counter()
-        detection = model.forward_observed(_to(obs, device), [size])[0]
+        detection = model.forward_observed(obs.to(device), [size])[0]
         seconds += time.perf_counter() - start
         found.append(detections_to_labels({k: v.cpu().numpy() for k, v in detection.items()},
                                           classes))
     return StreamResult(list(observed.frame_ids), list(observed.gt), found, seconds)
-
-
-def _to(obs: FrameCandidates, device: str) -> FrameCandidates:
-    return FrameCandidates(boxes=obs.boxes.to(device), scores=obs.scores.to(device),
-                           features=obs.features.to(device), stride=obs.stride,
-                           image_size=obs.image_size)
 
 
 def evaluate_stream(result: StreamResult, classes: Sequence[str]):
