@@ -8,6 +8,7 @@ import json
 import shutil
 from pathlib import Path
 
+import numpy as np
 import pytest
 
 from roadsight.core.config import apply_overrides
@@ -23,7 +24,7 @@ from roadsight.detect.crossval import (
     table_of_files,
 )
 from roadsight.formats.kitti_object import write_split
-from roadsight.metrics.kitti_object import evaluate_frames
+from roadsight.metrics.kitti_object import evaluate_arrays, evaluate_frames
 
 TINY_RUN = ["loop.steps=2", "loop.log_every=1", "loop.checkpoint_every=2", "loop.eval_every=0",
             "optim.batch_size=2", "data.val_max_frames=1"]
@@ -95,6 +96,13 @@ def test_pooled_out_of_fold_results_are_scored_once(tmp_path, two_roots, tiny_co
     assert f"Car AP\\|R40 E / M / H ({easy} / {cars} / {cars} objects)" in table
 
 
+def _labels_scored_as_detections(gt):
+    """The devkit's evaluation of the labels against themselves (its n_gt is the count)."""
+    labels = [lab for _, lab in gt]
+    det = [dataclasses.replace(lab, score=np.ones(len(lab))) for lab in labels]
+    return evaluate_arrays(labels, det, classes=("Car", "Pedestrian", "Cyclist"))
+
+
 def test_object_counts_follow_the_devkit_difficulty_rules(two_roots) -> None:
     """An object truncated by 45 % counts for Hard only (the devkit allows 15 / 30 / 50 %)."""
     gt = pooled_ground_truth(two_roots)
@@ -102,8 +110,8 @@ def test_object_counts_follow_the_devkit_difficulty_rules(two_roots) -> None:
     labels = dataclasses.replace(labels, truncated=labels.truncated.copy())
     car = int(list(labels.type).index("Car"))
     labels.truncated[car] = 0.45
-    base = object_counts(gt)
-    changed = object_counts([(fid, labels), *gt[1:]])
+    base = object_counts(_labels_scored_as_detections(gt))
+    changed = object_counts(_labels_scored_as_detections([(fid, labels), *gt[1:]]))
     assert changed["Car"]["moderate"] == base["Car"]["moderate"] - 1
     assert changed["Car"]["hard"] == base["Car"]["hard"]
 

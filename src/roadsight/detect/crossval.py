@@ -21,8 +21,6 @@ from collections.abc import Sequence
 from dataclasses import dataclass, replace
 from pathlib import Path
 
-import numpy as np
-
 from roadsight.core.atomic import atomic_write_text
 from roadsight.core.errors import ConfigError, RoadsightError
 from roadsight.detect.config import DetectConfig
@@ -84,14 +82,9 @@ def pooled_ground_truth(roots: Sequence[Path]) -> list[tuple[str, ObjectLabels]]
     return out
 
 
-def object_counts(gt: Sequence[tuple[str, ObjectLabels]]) -> dict[str, dict[str, int]]:
-    """Objects the devkit counts per class and difficulty (its ``n_gt``; DontCare, too small
-    or too occluded ones excluded), found by scoring the labels themselves as detections."""
-    from roadsight.metrics.kitti_object import evaluate_arrays
-
-    labels = [labels for _, labels in gt]
-    det = [replace(lab, score=np.ones(len(lab))) for lab in labels]
-    result = evaluate_arrays(labels, det, classes=CLASSES)
+def object_counts(result) -> dict[str, dict[str, int]]:
+    """Objects the devkit counted per class and difficulty in ``result`` (a
+    ``KittiObjectResult``; its ``n_gt``: DontCare, too small or too occluded ones excluded)."""
     return {c: {d: int(result.classes[c][d].n_gt) if c in result.classes else 0
                 for d in DIFFICULTIES} for c in CLASSES}
 
@@ -160,7 +153,7 @@ def crossval(config: DetectConfig, roots: Sequence[str | Path], out: str | Path,
                      "scored": str(fold.held_out), "frames": n, "train_wall_s": wall})
     gt = pooled_ground_truth([f.held_out for f in folds])
     result = evaluate_frames(gt, data, classes=CLASSES)
-    cv = CrossValResult(name, result, object_counts(gt), runs)
+    cv = CrossValResult(name, result, object_counts(result), runs)
     atomic_write_text(out / "cv.json", json.dumps(cv.to_json_dict(), indent=1))
     return cv
 
