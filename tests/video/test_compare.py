@@ -150,3 +150,21 @@ def test_a_cache_lent_plain_frames_equals_one_built_from_scratch(
     augmented = next(k for k in fresh.frames if k[2] == 1)
     assert lent.frames[plain] is first.frames[plain]
     assert not torch.equal(first.frames[augmented].features, lent.frames[augmented].features)
+
+
+def test_the_next_seeds_cache_borrows_the_previous_seeds_plain_frames(
+        tiny_tracking: Path, tiny_detector_checkpoint: Path, tmp_path: Path,
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    import roadsight.video.train as video_train
+
+    lenders = []
+    build = video_train.build_cache
+
+    def spy(*args, **kwargs):
+        lenders.append(kwargs.get("plain_from"))
+        return build(*args, **kwargs)
+
+    monkeypatch.setattr(video_train, "build_cache", spy)
+    compare_variants(tiny_detector_checkpoint, tiny_tracking, tmp_path, ["D"], seeds=[0, 1],
+                     steps=2, overrides=SMALL, progress=False)
+    assert len(lenders) == 2 and lenders[0] is None and lenders[1] is not None

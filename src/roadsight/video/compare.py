@@ -142,17 +142,19 @@ def compare_variants(detector_path: str | Path, data: str | Path, out_dir: str |
     for variant in variants:
         scores[variant] = VariantScores(variant, [], [], [], {k: [] for k in counts})
     observed: dict[tuple, Any] = {}  # (top_k, tap) -> the val frames' observations
+    cache, key = None, None  # the last training cache built, and its cache_key
     for seed in seeds:
-        cache, key = None, None
         for variant in variants:
             config = config_of(variant, seed)
             model = TemporalDetector(detector, config.model)
-            if config.data.cache_candidates and cache_key(config) != key:
-                lend = cache if key is not None and key[1:] == cache_key(config)[1:] else None
-                cache = None  # the previous seed's cache lives on only as the lender
+            wanted = cache_key(config)
+            if config.data.cache_candidates and wanted != key:
+                # Equal but for the seed: the new cache borrows the old one's plain frames.
+                lend = cache if key is not None and key[1:] == wanted[1:] else None
+                cache = None  # freed before the build unless lent
                 cache = build_cache(config, model, train_clips(config, detector_config, data),
                                     device, progress, plain_from=lend)
-                key, lend = cache_key(config), None
+                key, lend = wanted, None
             run = out_dir / "runs" / f"{variant}-s{seed}"
             result, _ = train(config, detector_path, data, run, device=device,
                               progress=progress, validate=False,
