@@ -25,9 +25,8 @@ from roadsight.core.atomic import atomic_write_text
 from roadsight.core.errors import ConfigError, RoadsightError
 from roadsight.detect.config import DetectConfig
 from roadsight.formats.kitti_object import KittiObjectRoot, ObjectLabels, read_labels
-
-CLASSES = ("Car", "Pedestrian", "Cyclist")
-DIFFICULTIES = ("easy", "moderate", "hard")
+from roadsight.metrics.kitti_object_rules import DIFFICULTIES
+from roadsight.metrics.kitti_object_rules import EVALUATED_CLASSES as CLASSES
 
 
 @dataclass
