@@ -87,9 +87,27 @@ def test_squeezedet_background_logs_objectness_terms() -> None:
     assert loss["loss_bg"].item() == pytest.approx(0.0, abs=1e-6)
 
 
+def test_focal_background_sums_every_non_ignored_anchor_scaled_by_its_error() -> None:
+    anchors, target, matches, deltas, logits = setup()  # 1 positive, 39 negatives
+    matches[0, 30:] = IGNORED  # 10 of the negatives drop out
+    logits[0, 5, 0] = 8.0  # one easy negative: confidently background
+    loss = DetectionLoss(background="focal", focal_gamma=2.0)(
+        deltas, logits, anchors, matches, [target], CODER)
+    uniform = (1 - 1 / 3) ** 2 * math.log(3)  # p_true = 1/3 under uniform logits
+    easy_p = math.exp(8.0) / (math.exp(8.0) + 2)
+    easy = (1 - easy_p) ** 2 * -math.log(easy_p)
+    assert loss["loss_cls"].item() == pytest.approx(uniform, rel=1e-5)
+    assert loss["loss_bg"].item() == pytest.approx(28 * uniform + easy, rel=1e-5)
+    # gamma 0 is plain cross-entropy over every non-ignored anchor.
+    plain = DetectionLoss(background="focal", focal_gamma=0.0)(
+        deltas, torch.zeros_like(logits), anchors, matches, [target], CODER)
+    assert plain["loss_bg"].item() == pytest.approx(29 * math.log(3), rel=1e-5)
+
+
 def test_class_scores_ssd_and_squeezedet() -> None:
     logits = torch.tensor([[[0.0, 0.0, 0.0]]])
     torch.testing.assert_close(class_scores(logits, "ssd"), torch.full((1, 1, 2), 1 / 3))
+    torch.testing.assert_close(class_scores(logits, "focal"), class_scores(logits, "ssd"))
     torch.testing.assert_close(class_scores(logits, "squeezedet"), torch.full((1, 1, 2), 0.25))
 
 

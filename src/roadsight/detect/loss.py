@@ -10,6 +10,12 @@ anchors. Without a background term every anchor learns to fire, so we add one, a
 - ``"squeezedet"``: column 0 is an objectness logit; its sigmoid regresses to the IoU of the
   predicted box with its ground truth on positives (weight ``objectness_positive``, 75) and
   to 0 on negatives (weight ``objectness_negative``, 100, averaged over negatives).
+- ``"focal"``: the same softmax as ``"ssd"``, but every positive and every negative anchor
+  enters the cross-entropy, each scaled by ``(1 - p_true) ** focal_gamma`` (Lin et al.'s focal
+  loss in its softmax form), so the easy negatives and the easy car anchors stop drowning the
+  rare classes' hard anchors that mining at a fixed 3:1 ratio keeps. Written here because
+  torchvision ships only the sigmoid form (``torchvision.ops.sigmoid_focal_loss``), whose
+  scores would not be the softmax the post-processing and the exports read.
 """
 
 from __future__ import annotations
@@ -31,12 +37,13 @@ from roadsight.detect.matcher import NEGATIVE
 class DetectionLoss:
     """Loss terms for one batch; each term is returned (and logged) separately."""
 
-    background: Literal["ssd", "squeezedet"] = "ssd"
+    background: Literal["ssd", "squeezedet", "focal"] = "ssd"
     negatives_per_positive: float = 3.0
     min_negatives: int = 16
     box_weight: float = 1.0
     objectness_positive: float = 75.0
     objectness_negative: float = 100.0
+    focal_gamma: float = 2.0
     # Weight of each class's positive anchors in the class and box terms (None: all 1), in
     # model.classes order. Why: on the demo's frames cars hold 86-93% of the positive anchors
     # (416 training cars, 136 pedestrians, 37 cyclists, and a car matches more anchors).
@@ -65,6 +72,8 @@ class DetectionLoss:
             / n_matched  # eq. 3.4
         if self.background == "ssd":
             terms = self._ssd(logits, labels, positive, matches == NEGATIVE, n_matched, weight)
+        elif self.background == "focal":
+            terms = self._focal(logits, labels, positive, matches == NEGATIVE, n_matched, weight)
         elif self.background == "squeezedet":
             with torch.no_grad():
                 pred = coder.decode_single(deltas[positive].detach(), anchors_pos)
@@ -97,6 +106,14 @@ class DetectionLoss:
         quota = quota.clamp(min=self.min_negatives)
         hard = negative & (rank < quota[:, None])
         loss_bg = ce[hard].sum() / n_matched
+        return {"loss_cls": loss_cls, "loss_bg": loss_bg}
+
+    def _focal(self, logits: Tensor, labels: Tensor, positive: Tensor, negative: Tensor,
+               n_matched: Tensor, weight: Tensor) -> dict[str, Tensor]:
+        log_p = F.log_softmax(logits, dim=-1).gather(-1, labels[..., None])[..., 0]  # (N, A)
+        focal = -((1 - log_p.exp()) ** self.focal_gamma) * log_p
+        loss_cls = (focal[positive] * weight).sum() / n_matched
+        loss_bg = focal[negative].sum() / n_matched
         return {"loss_cls": loss_cls, "loss_bg": loss_bg}
 
     def _squeezedet(self, logits: Tensor, labels: Tensor, positive: Tensor, negative: Tensor,

@@ -136,7 +136,7 @@ def build_detector(config: ModelConfig, weights: str | None = "config") -> Detec
                          [d[1] for d in dense])
     num_classes = len(config.classes)
     prior = 0.99  # initial P(background): training starts from "nothing here"
-    if config.loss.background == "ssd":
+    if config.loss.background in ("ssd", "focal"):
         column0_bias = math.log(prior * num_classes / (1 - prior))
     else:
         column0_bias = -math.log(prior / (1 - prior))

@@ -18,7 +18,7 @@ from torchvision.ops import batched_nms, clip_boxes_to_image
 
 def class_scores(logits: Tensor, background: str) -> Tensor:
     """``(N, A, 1+C) -> (N, A, C)`` per-class probabilities."""
-    if background == "ssd":
+    if background in ("ssd", "focal"):
         return logits.softmax(dim=-1)[..., 1:]
     # SqueezeDet: P(class) = P(object) · P(class | object).
     return torch.sigmoid(logits[..., :1]) * logits[..., 1:].softmax(dim=-1)
