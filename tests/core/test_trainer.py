@@ -32,13 +32,15 @@ def _loss_at(model, batch):
     return {"loss": mse, "mse": mse}
 
 
-def _run(run_dir, steps, resume=False, evaluate=None, eval_every=0, workers=None):
+def _run(run_dir, steps, resume=False, evaluate=None, eval_every=0, workers=None,
+         ema_decay=0.0):
     model, optim, sched = _parts()
     if resume:  # a resumed process starts from different global RNG state
         torch.manual_seed(999)
     fit(task="toy", run_dir=run_dir, model=model, optimizer=optim, scheduler=sched,
         config={"seed": SEED}, loop=LoopConfig(steps=steps, log_every=2, checkpoint_every=4,
-                                               eval_every=eval_every, workers=workers),
+                                               eval_every=eval_every, workers=workers,
+                                               ema_decay=ema_decay),
         batch_at=_batch_at, loss_at=_loss_at, evaluate=evaluate, resume=resume,
         progress=False)
     return model
@@ -106,3 +108,41 @@ def test_starting_over_an_existing_run_needs_resume(tmp_path):
     _run(tmp_path, steps=2)
     with pytest.raises(RoadsightError, match="pass --resume"):
         _run(tmp_path, steps=4)
+
+
+def test_weight_average_is_what_the_checkpoint_serves_and_resumes_exactly(tmp_path):
+    from roadsight.core.ema import warmup_decay
+
+    # The average by hand: replay the same run, folding each step's weights in.
+    model, optim, sched = _parts()
+    average = {k: v.clone() for k, v in model.state_dict().items()}
+    for step in range(1, 13):
+        model.train()
+        loss = _loss_at(model, _batch_at(step))["loss"]
+        optim.zero_grad()
+        loss.backward()
+        optim.step()
+        sched.step()
+        if step == 1:
+            average = {k: v.detach().clone() for k, v in model.state_dict().items()}
+        else:
+            d = warmup_decay(0.9, step - 1)
+            average = {k: a + (v.detach() - a) * (1 - d)
+                       for (k, a), v in zip(average.items(), model.state_dict().values(),
+                                            strict=True)}
+    trained = _run(tmp_path / "a", steps=12, ema_decay=0.9)
+    state = load_checkpoint(tmp_path / "a" / "checkpoints" / "last.pt", "toy")
+    for key, value in average.items():
+        torch.testing.assert_close(state["model"][key], value)
+        assert torch.equal(state["train_model"][key], trained.state_dict()[key])
+    assert not torch.allclose(state["model"]["0.weight"], state["train_model"]["0.weight"])
+    # Stopped at 8 and resumed: the same raw weights and the same average, bit for bit.
+    _run(tmp_path / "b", steps=8, ema_decay=0.9)
+    _run(tmp_path / "b", steps=12, resume=True, ema_decay=0.9)
+    again = load_checkpoint(tmp_path / "b" / "checkpoints" / "last.pt", "toy")
+    for key in average:
+        assert torch.equal(again["model"][key], state["model"][key])
+        assert torch.equal(again["train_model"][key], state["train_model"][key])
+    _run(tmp_path / "c", steps=4)
+    with pytest.raises(RoadsightError, match="without a weight average"):
+        _run(tmp_path / "c", steps=8, resume=True, ema_decay=0.9)

@@ -40,8 +40,13 @@ ONNX_CONFIG_KEY = "roadsight_model_config"
 def save_checkpoint(path: str | Path, *, task: str, config: dict[str, Any], model: Any,
                     optimizer: Any = None, scheduler: Any = None, step: int = 0,
                     metrics: dict[str, float] | None = None,
-                    rng: dict[str, Any] | None = None) -> None:
-    """Write a checkpoint atomically (temp file, then rename: never half-written)."""
+                    rng: dict[str, Any] | None = None,
+                    extra: dict[str, Any] | None = None) -> None:
+    """Write a checkpoint atomically (temp file, then rename: never half-written).
+
+    ``extra``: further top-level entries (the trainer's weight average keeps the raw training
+    weights there, ``"train_model"``, while ``"model"`` holds the averaged ones everyone loads).
+    """
     import torch
 
     from roadsight.core.seeding import capture_rng_state
@@ -57,6 +62,7 @@ def save_checkpoint(path: str | Path, *, task: str, config: dict[str, Any], mode
         "step": int(step),
         "rng": rng if rng is not None else capture_rng_state(),
         "metrics": dict(metrics or {}),
+        **(extra or {}),
     }
     buffer = io.BytesIO()
     torch.save(payload, buffer)

@@ -30,6 +30,7 @@ from typing import Any, Literal
 from roadsight.core import distributed
 from roadsight.core.atomic import atomic_write_text
 from roadsight.core.checkpoint import load_checkpoint, save_checkpoint
+from roadsight.core.ema import averaged_model
 from roadsight.core.errors import RoadsightError, TrainingDiverged
 from roadsight.core.step_loader import step_batches
 
@@ -59,6 +60,9 @@ class LoopConfig:
     workers: int | None = None  # DataLoader processes building the next steps' batches
     pin_memory: bool | None = None  # page-locked batches for faster host -> GPU copies
     grad_clip: float | None = None
+    # > 0: keep an exponential moving average of the weights with this decay (core.ema); it is
+    # what evaluation sees and what the checkpoints' "model" holds. 0: off.
+    ema_decay: float = 0.0
 
 
 @dataclasses.dataclass(frozen=True)
@@ -186,13 +190,25 @@ def fit(*, task: str, run_dir: str | Path, model: Any, optimizer: Any, scheduler
     else:
         model.to(device)
     scaler = torch.amp.GradScaler("cuda", enabled=speed.scaler)
+    if not 0.0 <= loop.ema_decay < 1.0:
+        raise RoadsightError(f"ema_decay must be in [0, 1) (0: off), not {loop.ema_decay}")
+    ema = averaged_model(model, loop.ema_decay) if loop.ema_decay > 0 else None
+    served = ema.module if ema is not None else model  # what evaluation and "model" see
 
     start, best_value, last_metrics = 0, None, {}
     if resume:
         if not last_path.exists():
             raise RoadsightError(f"{last_path}: nothing to resume (no last checkpoint)")
         state = load_checkpoint(last_path, task)
-        model.load_state_dict(state["model"])
+        if ema is not None:
+            if "train_model" not in state:
+                raise RoadsightError(f"{last_path}: saved without a weight average; resume it "
+                                     f"with loop.ema_decay=0 as it was trained")
+            model.load_state_dict(state["train_model"])
+            ema.module.load_state_dict(state["model"])
+            ema.n_averaged.fill_(state["ema_updates"])
+        else:
+            model.load_state_dict(state["model"])
         if state["optimizer"] is not None:
             optimizer.load_state_dict(state["optimizer"])
         if scheduler is not None and state["scheduler"] is not None:
@@ -224,8 +240,10 @@ def fit(*, task: str, run_dir: str | Path, model: Any, optimizer: Any, scheduler
         metrics = dict(last_metrics)
         if best_value is not None:
             metrics["best"] = best_value
-        save_checkpoint(path, task=task, config=config, model=model, optimizer=optimizer,
-                        scheduler=scheduler, step=step, metrics=metrics)
+        extra = None if ema is None else {"train_model": model.state_dict(),
+                                          "ema_updates": int(ema.n_averaged)}
+        save_checkpoint(path, task=task, config=config, model=served, optimizer=optimizer,
+                        scheduler=scheduler, step=step, metrics=metrics, extra=extra)
 
     def run_evaluation(step: int) -> None:
         """Rank 0 evaluates (the others go on to the next step and wait for it there)."""
@@ -233,10 +251,10 @@ def fit(*, task: str, run_dir: str | Path, model: Any, optimizer: Any, scheduler
         if not main:
             return
         saved = capture_rng_state()
-        model.eval()
+        served.eval()
         with torch.no_grad():
-            metrics = {k: float(v) for k, v in evaluate(model).items()}
-        model.train()
+            metrics = {k: float(v) for k, v in evaluate(served).items()}
+        served.train()
         restore_rng_state(saved)
         last_metrics = metrics
         eval_log.write({"step": step, **metrics})
@@ -278,6 +296,8 @@ def fit(*, task: str, run_dir: str | Path, model: Any, optimizer: Any, scheduler
         scaler.update()
         if scheduler is not None:
             scheduler.step()
+        if ema is not None:
+            ema.update_parameters(model)
         bar.update()
         if main and (step % loop.log_every == 0 or step == loop.steps):
             lr = optimizer.param_groups[0]["lr"]
