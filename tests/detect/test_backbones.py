@@ -50,6 +50,11 @@ def test_layers_after_the_deepest_tap_are_dropped() -> None:
     assert list(backbone.stages) == ["conv1", "fire2", "fire3", "fire4", "fire5"]
 
 
+def test_deepest_tap_is_the_last_stage_tapped_whatever_the_listed_order() -> None:
+    assert build_backbone("squeezenet_v1", ["fire11", "fire5"]).deepest_tap == "fire11"
+    assert build_backbone("squeezenet_v1", ["fire5", "fire11"]).deepest_tap == "fire11"
+
+
 def test_wide_squeezenet_v2_has_squeezedet_plus_squeeze_widths() -> None:
     backbone = build_backbone("squeezenet_v2", ["fire9"], wide=True)
     assert backbone.stages["fire9"][-1].squeeze[0].out_channels == 384

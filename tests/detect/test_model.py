@@ -79,3 +79,32 @@ def test_densified_thin_anchors_widen_the_head_and_keep_the_output_contract(tiny
     # Cell 0's two 6-px copies sit 4 px apart, at the cell centre -/+ 2 px.
     centres = (anchors[:2, 0] + anchors[:2, 2]) / 2
     assert (centres[1] - centres[0]).item() == 4.0
+
+
+def test_fpn_neck_feeds_the_deep_tap_into_the_fine_map_and_round_trips(tmp_path) -> None:
+    base = apply_overrides(load_detect_config("synth-cpu-10m").model,
+                           ["backbone.taps=[fire11,fire5]", "input_size=[128,64]",
+                            "anchors=[[8,20],[14,30],[30,20],[60,40]]"])
+    fused = build_detector(apply_overrides(base, ["fpn_channels=32"])).eval()
+    plain = build_detector(base).eval()
+    assert [conv.in_channels for conv in fused.head.convs] == [32, 32]
+    assert fused.tap_channels == {"fire11": 32, "fire5": 32}
+    assert plain.tap_channels == {"fire11": 768, "fire5": 256}
+    x = torch.rand(1, 3, 64, 128)
+
+    def fine_map_gradient(model):
+        """Gradient on fire10's weights of the stride-8 map's logits (cells past stride 16's)."""
+        model.zero_grad()
+        _, logits, _ = model.raw(x)
+        logits[:, 4 * 8 * 2:].sum().backward()  # 4x8 stride-16 cells x 2 anchors come first
+        return model.backbone.stages["fire10"][0].squeeze[0].weight.grad
+
+    assert fine_map_gradient(fused).abs().sum() > 0  # the deep tap reaches the fine map
+    grad = fine_map_gradient(plain)
+    assert grad is None or grad.abs().sum() == 0  # without the neck it does not
+    save_checkpoint(tmp_path / "m.pt", task="detect",
+                    config={"model": config_to_dict(apply_overrides(base, ["fpn_channels=32"]))},
+                    model=fused)
+    again = roadsight.load(tmp_path / "m.pt")
+    with torch.no_grad():
+        torch.testing.assert_close(again.raw(x)[1], fused.raw(x)[1])

@@ -68,6 +68,9 @@ class Backbone(nn.Module):
         self.offsets = {stage.name: offset for stage, (_, offset) in zip(kept, geometry,
                                                                           strict=True)
                         if stage.name in taps}
+        # The tap the most layers feed (whatever the order the taps were listed in): the
+        # document's "visual feature" for the temporal models.
+        self.deepest_tap = kept[deepest].name
 
     def forward(self, x: Tensor) -> OrderedDict[str, Tensor]:
         found: dict[str, Tensor] = {}

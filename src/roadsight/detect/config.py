@@ -45,7 +45,8 @@ class ModelConfig:
     ``coder_weights`` scale eq. 3.1's offsets (1, 1, 1, 1 is eq. 3.1 verbatim).
     ``anchor_densify`` > 1 repeats every anchor narrower (lower) than its map's stride at that
     many positions across each cell (``detect.anchors.densify_shapes``), so thin pedestrians
-    get anchors that overlap them.
+    get anchors that overlap them. ``fpn_channels`` > 0 fuses the taps top-down (FPN,
+    ``detect.neck``) into that many channels each before the head; 0: the taps go straight in.
     """
 
     backbone: BackboneConfig = field(default_factory=BackboneConfig)
@@ -55,6 +56,7 @@ class ModelConfig:
         default_factory=lambda: [list(map(float, a)) for a in SQUEEZEDET_ANCHORS])
     anchors_k: int = 9
     anchor_densify: int = 1
+    fpn_channels: int = 0
     head_dropout: float = 0.0
     coder_weights: list[float] = field(default_factory=lambda: [1.0, 1.0, 1.0, 1.0])
     matcher: Matcher = field(default_factory=Matcher)
@@ -181,6 +183,7 @@ def check_detect_config(config: DetectConfig) -> DetectConfig:
               ("optim.warmup_steps", o.warmup_steps >= 0),
               ("model.head_dropout", 0 <= m.head_dropout < 1),
               ("model.anchor_densify", m.anchor_densify >= 1),
+              ("model.fpn_channels", m.fpn_channels >= 0),
               ("model.postprocess.nms_iou", 0 < p.nms_iou <= 1),
               ("model.postprocess.score_threshold", 0 <= p.score_threshold < 1),
               ("model.postprocess.pre_nms_top_k", p.pre_nms_top_k >= 1),

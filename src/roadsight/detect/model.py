@@ -22,6 +22,7 @@ from roadsight.detect.config import ModelConfig
 from roadsight.detect.head import PredictionHead, group_taps_by_stride
 from roadsight.detect.loss import DetectionLoss
 from roadsight.detect.matcher import Matcher
+from roadsight.detect.neck import TopDownFusion
 from roadsight.detect.postprocess import Postprocess, class_scores
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
@@ -54,9 +55,13 @@ class Detector(nn.Module):
     def __init__(self, backbone: Backbone, anchors: AnchorGrid, head: PredictionHead,
                  coder: BoxCoder, matcher: Matcher, loss: DetectionLoss,
                  postprocess: Postprocess, input_size: tuple[int, int],
-                 classes: list[str]) -> None:
+                 classes: list[str], neck: nn.Module | None = None) -> None:
         super().__init__()
         self.backbone = backbone
+        # Identity passes the taps' dict through unchanged (no fusion, no parameters).
+        self.neck = neck if neck is not None else nn.Identity()
+        # Channels of each map the head (and the temporal models) read, after the neck.
+        self.tap_channels = dict(getattr(neck, "channels", backbone.channels))
         self.anchors = anchors
         self.head = head
         self.coder = coder
@@ -77,7 +82,7 @@ class Detector(nn.Module):
             images = F.interpolate(images, size=self.input_size, mode="bilinear",
                                    align_corners=False, antialias=True)
         x = (images - self.mean) / self.std
-        deltas, logits, sizes = self.head(self.backbone(x))
+        deltas, logits, sizes = self.head(self.neck(self.backbone(x)))
         return deltas, logits, self.anchors(sizes, self.input_size)
 
     def decode(self, deltas: Tensor, anchors: Tensor) -> Tensor:
@@ -126,6 +131,11 @@ def build_detector(config: ModelConfig, weights: str | None = "config") -> Detec
     bb = config.backbone
     backbone = build_backbone(bb.name, bb.taps, bb.weights if weights == "config" else weights,
                               bb.batch_norm, bb.wide)
+    neck = None
+    if config.fpn_channels > 0:
+        depth = {tap: list(backbone.stages).index(tap) for tap in bb.taps}
+        neck = TopDownFusion(bb.taps, backbone.channels, backbone.strides, depth,
+                             config.fpn_channels)
     groups = group_taps_by_stride(bb.taps, backbone.strides)
     strides = [backbone.strides[g[0]] for g in groups]
     dense = [densify_shapes(s, stride, config.anchor_densify)
@@ -140,12 +150,13 @@ def build_detector(config: ModelConfig, weights: str | None = "config") -> Detec
         column0_bias = math.log(prior * num_classes / (1 - prior))
     else:
         column0_bias = -math.log(prior / (1 - prior))
-    head = PredictionHead(groups, backbone.channels, anchors.anchors_per_cell(), num_classes,
+    head = PredictionHead(groups, neck.channels if neck else backbone.channels,
+                          anchors.anchors_per_cell(), num_classes,
                           config.head_dropout, column0_bias)
     coder = BoxCoder(weights=tuple(config.coder_weights))
     width, height = config.input_size
     return Detector(backbone, anchors, head, coder, config.matcher, config.loss,
-                    config.postprocess, (height, width), config.classes)
+                    config.postprocess, (height, width), config.classes, neck)
 
 
 def model_config_of(config: dict[str, Any]) -> ModelConfig:

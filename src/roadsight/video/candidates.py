@@ -70,7 +70,7 @@ def extract_candidates(detector, images: Tensor, k: int, tap: str | None = None,
     if tuple(images.shape[-2:]) != size:
         images = F.interpolate(images, size=size, mode="bilinear", align_corners=False)
     x = (images - detector.mean) / detector.std
-    features = detector.backbone(x)
+    features = detector.neck(detector.backbone(x))
     deltas, logits, sizes = detector.head(features)
     anchors = detector.anchors(sizes, size)
     boxes = detector.decode(deltas, anchors)
@@ -79,6 +79,6 @@ def extract_candidates(detector, images: Tensor, k: int, tap: str | None = None,
     height, width = size
     limits = boxes.new_tensor([width, height, width, height])
     boxes = torch.minimum(boxes.clamp(min=0), limits)
-    name = tap or detector.backbone.taps[-1]
+    name = tap or detector.backbone.deepest_tap
     return FrameCandidates(boxes=boxes, scores=scores, features=features[name],
                            stride=int(detector.backbone.strides[name]), image_size=size)

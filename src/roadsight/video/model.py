@@ -68,8 +68,8 @@ class TemporalDetector(nn.Module):
         self.config = config
         for parameter in detector.parameters():
             parameter.requires_grad_(False)
-        self.tap = config.tap or detector.backbone.taps[-1]
-        channels = detector.backbone.channels[self.tap]
+        self.tap = config.tap or detector.backbone.deepest_tap
+        channels = detector.tap_channels[self.tap]
         self.refiner = None
         self.convlstm = None
         if config.variant in VARIANTS:
