@@ -84,7 +84,8 @@ def test_densified_thin_anchors_widen_the_head_and_keep_the_output_contract(tiny
 def test_fpn_neck_feeds_the_deep_tap_into_the_fine_map_and_round_trips(tmp_path) -> None:
     base = apply_overrides(load_detect_config("synth-cpu-10m").model,
                            ["backbone.taps=[fire11,fire5]", "input_size=[128,64]",
-                            "anchors=[[8,20],[14,30],[30,20],[60,40]]"])
+                            "anchors=[[8,20],[14,30],[30,20],[60,40]]", "fpn_channels=0",
+                            "anchor_densify=1"])
     fused = build_detector(apply_overrides(base, ["fpn_channels=32"])).eval()
     plain = build_detector(base).eval()
     assert [conv.in_channels for conv in fused.head.convs] == [32, 32]

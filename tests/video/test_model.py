@@ -142,3 +142,17 @@ def test_observations_of_another_top_k_are_refused(make, tiny_tracking: Path) ->
     other.config = dataclasses.replace(other.config, top_k=8)
     with pytest.raises(RoadsightError, match="top_k=16"):
         stream_observed(other, observed)
+
+
+def test_slot_variants_read_the_deepest_fused_tap_of_a_two_tap_fpn_detector(
+        tiny_detect_config) -> None:
+    from roadsight.core.config import apply_overrides
+
+    config = apply_overrides(tiny_detect_config, ["model.backbone.taps=[fire11,fire5]",
+                                                  "model.fpn_channels=16"])
+    model = _model("FD", config)
+    assert model.tap == "fire11"  # listed last or first, the deepest tap is the feature
+    observed = model.observe(_clip()[0])
+    assert observed.features.shape[1] == 16 and observed.stride == 16
+    model.reset()
+    assert len(model(_clip()[0])[0]["scores"]) > 0
