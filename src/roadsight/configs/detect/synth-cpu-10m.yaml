@@ -1,18 +1,28 @@
-# SqueezeNet V1 (SqueezeDet trunk, fire11 tap) from scratch on the synthetic world, sized for
-# `make demo`'s 10-minute detector stage on 2 CPU cores: half KITTI resolution (624x192; the
-# frames come from `roadsight data synth object --frames 300 --width 624 --height 188`),
-# BatchNorm in the trunk (no ImageNet weights offline), anchors by k-means on the training
-# labels (anchors: null).
-# Measured on that data (seed 0: 210 train / 90 val frames), 2 shared cores, AP|R40:
-#   this preset (600 steps): Car Easy/Moderate/Hard 66.7 / 61.0 / 55.3; Pedestrian 0.1 /
-#   0.1 / 0.1 (164 false positives, 42 of 44 missed); Cyclist never detected (36 training
-#   boxes). A step takes ~0.75 s on an otherwise idle machine (7.5 min of training); the
-#   demo's stage took 635 s while another training shared the cores for its first 3 minutes.
-#   The run is far from converged and its result varies a lot: after the renderer's speed-up
-#   (same labels, pixels within 0.23 grey levels on average) seed 0 gave Car Moderate 41.2
-#   (510 s on idle cores), and seed 1 on that data 27.4.
-#   Same recipe, 200 steps: Car Moderate 31.1. Before (synth-cpu-15m: SGD, anchors off
-#   their cells' receptive fields, 200 steps): 0.80.
+# SqueezeNet V1 (SqueezeDet trunk) from scratch on the synthetic world, sized for `make demo`'s
+# 10-minute detector stage on 2 CPU cores: half KITTI resolution (624x192; the frames come from
+# `roadsight data synth object --frames 300 --width 624 --height 188`), BatchNorm in the trunk
+# (no ImageNet weights offline), anchors by k-means on the training labels (anchors: null).
+# Measured on that data (210 train / 90 val frames; val objects per cell E/M/H: Car 34/85/104,
+# Pedestrian 15/44/54, Cyclist 8/15/15), `roadsight detect train --config synth-cpu-10m
+# --data DIR --seed S` then `roadsight detect val --split val`, AP|R40 Moderate, one thread
+# per run (2 runs sharing the 2 cores), on 2026-12-21:
+#   the old recipe (fire11 only, SSD hard-negative mining, 1 positive anchor per thin object):
+#   seed 0 Car 46.0, Pedestrian 0.03 (1 of 44 found), Cyclist never detected. On training
+#   frames it gave a pedestrian's best anchor P(Pedestrian) 0.05 and P(background) 0.93, the
+#   same for pedestrians 50 px and taller (0.04): not a resolution problem, the class never
+#   got learned (per 100 training frames 1525 positive Car anchors, 97 Pedestrian, 26 Cyclist).
+#   Each change of this preset, added in turn (seed 0; the ablation is in issue 14's note):
+#     + anchor_densify 2, best_k 4, class weights 1/1.7/3.3, per-class top-k: Car 38.8, Ped 0.0
+#     + stride-8 tap fire5 beside fire11:   Car 74.3, Ped  6.2, Cyc 7.1 (the tap alone: 75.0,
+#                                           7.8, 2.0)
+#     + focal background (gamma 2):         Car 66.2, Ped 25.4, Cyc 6.2
+#     + FPN fusion of the taps, 128 ch:     Car 64.1, Ped 39.8, Cyc 7.7
+#   (weight averaging, loop.ema_decay 0.99, on top of focal: Car 68.4, Ped 24.5, Cyc 4.9: no
+#   clear gain, left off). channels_last: the same values, ~18% faster steps on this CPU.
+#   This preset as written, seeds 0 / 1 / 2 (Moderate): Car 75.5 / 52.4 / 57.4 (mean 61.8,
+#   std 9.9), Pedestrian 46.6 / 18.5 / 32.0 (mean 32.4), Cyclist 6.4 / 3.7 / 5.1 (mean 5.1);
+#   the old recipe's Car Moderate ranged 27-61 over seeds. One thread per run took 1.6-2.0 s a
+#   step with two runs sharing the cores (~17-20 min for 600 steps); the demo gives it both.
 # Departures from the document's recipe, and why:
 # - 600 steps of batch 8 (4800 images, ~23 passes over the 210 training frames) instead of
 #   50k of batch 20: what fits 10 minutes.
@@ -25,14 +35,19 @@
 # - SSD's offset scaling (coder_weights 10, 10, 5, 5) gives the box regression larger targets.
 # - pre_nms_top_k 256 / max_detections 100 instead of SqueezeDet's 64: AP|R40 needs the
 #   low-score tail, and a young model's Car duplicates otherwise crowd the other classes out.
+# - Two taps (stride 16 and 8) fused top-down, focal loss instead of hard-negative mining,
+#   densified thin anchors and several positives per object: the pedestrian measurements above.
 model:
-  backbone: {name: squeezenet_v1, taps: [fire11], weights: null, batch_norm: true}
+  backbone: {name: squeezenet_v1, taps: [fire11, fire5], weights: null, batch_norm: true}
+  fpn_channels: 128
   input_size: [624, 192]
   anchors: null
   anchors_k: 9
-  matcher: {positive_iou: 0.5, negative_iou: 0.4}
+  anchor_densify: 2
+  matcher: {positive_iou: 0.5, negative_iou: 0.4, best_k: 4}
+  loss: {background: focal, class_weights: [1.0, 1.7, 3.3]}
   coder_weights: [10.0, 10.0, 5.0, 5.0]
-  postprocess: {pre_nms_top_k: 256, max_detections: 100}
+  postprocess: {pre_nms_top_k: 256, max_detections: 100, top_k_per_class: true}
 data:
   augment: {scale: [0.9, 1.1], translate: 0.05}
 optim:
@@ -43,6 +58,7 @@ optim:
   batch_size: 8
   warmup_steps: 30
 loop:
+  channels_last: true
   grad_clip: 10.0
   steps: 600
   log_every: 10
