@@ -12,7 +12,8 @@
 # 3. `roadsight track compare`: SORT and ours on Base's and every variant's detections
 #    (HOTA / MOTA / IDF1 / IDSW, mean ± std over seeds).
 # DETECTOR.pt is a detector trained at the same input size (e.g. the demo's
-# runs/demo/detector-train/run/checkpoints/last.pt). On 2 CPU cores the default budget
+# runs/demo/detector-train/run/checkpoints/last.pt; the ConvLSTM row needs a one-tap detector:
+# with the demo's two-tap one pass --variants D,F,FD). On 2 CPU cores the default budget
 # (600 steps per run, 12 runs) takes a few hours; pass --steps to shorten it.
 set -euo pipefail
 if [ $# -lt 1 ]; then

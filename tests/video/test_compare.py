@@ -43,6 +43,23 @@ def test_unknown_variant_is_refused_before_any_training(tiny_tracking: Path,
     assert not any(tmp_path.iterdir())
 
 
+def test_convlstm_on_a_two_tap_detector_is_refused_before_any_training(
+        tiny_tracking: Path, tiny_detect_config, tmp_path: Path) -> None:
+    import torch
+
+    from roadsight.core.checkpoint import save_checkpoint
+    from roadsight.core.config import apply_overrides, config_to_dict
+    from roadsight.detect.model import build_detector
+
+    config = apply_overrides(tiny_detect_config, ["model.backbone.taps=[fire9,fire5]"])
+    torch.manual_seed(0)
+    save_checkpoint(tmp_path / "two.pt", task="detect", config=config_to_dict(config),
+                    model=build_detector(config.model, weights=None))
+    with pytest.raises(RoadsightError, match="one-tap detector"):
+        compare_variants(tmp_path / "two.pt", tiny_tracking, tmp_path / "out", ["D", "convlstm"])
+    assert not (tmp_path / "out" / "runs").exists()  # D was not trained first
+
+
 def test_compare_trains_each_seed_and_writes_trackable_detections(
         tiny_tracking: Path, tiny_detector_checkpoint: Path, tmp_path: Path) -> None:
     from roadsight.track.compare import compare_trackers, format_rows

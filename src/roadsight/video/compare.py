@@ -130,6 +130,8 @@ def compare_variants(detector_path: str | Path, data: str | Path, out_dir: str |
         edits = [f"seed={seed}", *overrides] + ([f"loop.steps={steps}"] if steps else [])
         return apply_overrides(load_video_config(PRESET_OF[variant]), edits)
 
+    for variant in variants:  # a variant this detector cannot carry is refused before training
+        TemporalDetector(detector, config_of(variant, seeds[0]).model)
     probe = config_of(variants[0], seeds[0])
     val = split_sequences(data, probe.data.val_split)
     base_model = TemporalDetector(detector, VideoModelConfig(variant="base"))

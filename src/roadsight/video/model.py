@@ -80,7 +80,10 @@ class TemporalDetector(nn.Module):
             if len(detector.backbone.taps) != 1:
                 raise ConfigError("the ConvLSTM variant needs a one-tap detector (it replaces "
                                   f"the tap feeding the head); this one has "
-                                  f"{detector.backbone.taps}")
+                                  f"{detector.backbone.taps}: train one with "
+                                  f"model.backbone.taps=[...] naming one tap (and "
+                                  f"model.fpn_channels=0), or leave convlstm out of the "
+                                  f"variants")
             self.convlstm = BottleneckConvLSTM(channels, config.conv_hidden,
                                                config.conv_bottleneck)
         self._state: Any = None
