@@ -8,20 +8,30 @@
 # augmentation (scale jitter and random crops with KITTI's aspect, flips, colour jitter).
 # The recipe is synth-cpu-10m.yaml's (AdamW, cosine, positive_iou 0.5, k-means anchors) at
 # 512x160 (see that file for why each departs from the document's).
-# Measured (README, "Real frames"): only much smaller runs fitted the shared, overloaded machine
-# (416x128, 200 + 60 steps of batch 4; 400 + 60 of batch 8). Scored 2-fold over the 40 shared
-# real frames, pooled out of fold, they reached Car Moderate AP|R40 0.03 and less: they are
-# far from trained (the pretraining's synthetic val: Car Moderate 0.01-0.13). This full size
-# is NOT measured yet; ~900 steps at synth-cpu-10m's ~0.75 s a step on 2 idle cores make an
-# estimated 11-12 min plus ~1 min of rendering, within the 25 minutes it is meant for.
+# The model is synth-cpu-10m's new one (stride-16 + stride-8 taps fused by FPN, focal loss,
+# densified thin anchors, best_k 4, class weights, per-class top-k; see that file).
+# Measured on 2026-12-21 (`roadsight detect cv --config kitti-fewshot-cpu --data
+# shared/data/kitti_object --data shared/data/kitti_object_val --out OUT`: each root held out
+# once, the fold trained on the other's 20 frames predicts it, both roots' out-of-fold result
+# files scored in ONE KITTI evaluation; objects per cell Car 31/62/72), one thread per run with
+# two runs sharing the 2 cores, AP|R40 Car Easy / Moderate / Hard:
+#   this preset                           22.18 / 20.71 / 18.53  (15 TP, 16 FP at Moderate)
+#   real frames only, from scratch        13.10 / 12.31 / 10.24  (data.synthetic=null)
+#   its synthetic pretraining, zero-shot   0.02 /  0.09 /  0.06  (--zero-shot)
+# Pedestrian (10 Moderate objects) and Cyclist (2) stay ~0. Time: rendering 0.4 min, the
+# pretraining 14.2 min (cached for later runs), each fine-tuning 6.6-7.2 min.
+# The older, smaller runs (416x128, 200 + 60 steps) reached Car Moderate 0.03 and less.
 model:
-  backbone: {name: squeezenet_v1, taps: [fire11], weights: null, batch_norm: true}
+  backbone: {name: squeezenet_v1, taps: [fire11, fire5], weights: null, batch_norm: true}
+  fpn_channels: 128
   input_size: [512, 160]
   anchors: null
   anchors_k: 9
-  matcher: {positive_iou: 0.5, negative_iou: 0.4}
+  anchor_densify: 2
+  matcher: {positive_iou: 0.5, negative_iou: 0.4, best_k: 4}
+  loss: {background: focal, class_weights: [1.0, 1.7, 3.3]}
   coder_weights: [10.0, 10.0, 5.0, 5.0]
-  postprocess: {pre_nms_top_k: 256, max_detections: 100}
+  postprocess: {pre_nms_top_k: 256, max_detections: 100, top_k_per_class: true}
 data:
   synthetic: {frames: 300, seed: 0, randomize: 3, width: 624, height: 188, share: 0.5,
               pretrain_steps: 600}
@@ -42,6 +52,7 @@ optim:
   batch_size: 8
   warmup_steps: 20
 loop:
+  channels_last: true
   grad_clip: 10.0
   steps: 300
   log_every: 10
