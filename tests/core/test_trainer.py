@@ -146,3 +146,5 @@ def test_weight_average_is_what_the_checkpoint_serves_and_resumes_exactly(tmp_pa
     _run(tmp_path / "c", steps=4)
     with pytest.raises(RoadsightError, match="without a weight average"):
         _run(tmp_path / "c", steps=8, resume=True, ema_decay=0.9)
+    with pytest.raises(RoadsightError, match="saved with a weight average"):
+        _run(tmp_path / "b", steps=16, resume=True)

@@ -207,6 +207,9 @@ def fit(*, task: str, run_dir: str | Path, model: Any, optimizer: Any, scheduler
             model.load_state_dict(state["train_model"])
             ema.module.load_state_dict(state["model"])
             ema.n_averaged.fill_(state["ema_updates"])
+        elif "train_model" in state:
+            raise RoadsightError(f"{last_path}: saved with a weight average; resume it with "
+                                 f"the loop.ema_decay it was trained with")
         else:
             model.load_state_dict(state["model"])
         if state["optimizer"] is not None:
