@@ -110,8 +110,9 @@ class DetectionLoss:
 
     def _focal(self, logits: Tensor, labels: Tensor, positive: Tensor, negative: Tensor,
                n_matched: Tensor, weight: Tensor) -> dict[str, Tensor]:
-        log_p = F.log_softmax(logits, dim=-1).gather(-1, labels[..., None])[..., 0]  # (N, A)
-        focal = -((1 - log_p.exp()) ** self.focal_gamma) * log_p
+        ce = F.cross_entropy(logits.flatten(0, 1), labels.flatten(),
+                             reduction="none").view(labels.shape)  # (N, A) = -log p_true
+        focal = (1 - torch.exp(-ce)) ** self.focal_gamma * ce
         loss_cls = (focal[positive] * weight).sum() / n_matched
         loss_bg = focal[negative].sum() / n_matched
         return {"loss_cls": loss_cls, "loss_bg": loss_bg}

@@ -23,7 +23,7 @@ from roadsight.detect.head import PredictionHead, group_taps_by_stride
 from roadsight.detect.loss import DetectionLoss
 from roadsight.detect.matcher import Matcher
 from roadsight.detect.neck import TopDownFusion
-from roadsight.detect.postprocess import Postprocess, class_scores
+from roadsight.detect.postprocess import SOFTMAX_BACKGROUNDS, Postprocess, class_scores
 
 IMAGENET_MEAN = (0.485, 0.456, 0.406)
 IMAGENET_STD = (0.229, 0.224, 0.225)
@@ -81,9 +81,15 @@ class Detector(nn.Module):
         if tuple(images.shape[-2:]) != self.input_size:
             images = F.interpolate(images, size=self.input_size, mode="bilinear",
                                    align_corners=False, antialias=True)
-        x = (images - self.mean) / self.std
-        deltas, logits, sizes = self.head(self.neck(self.backbone(x)))
+        _, deltas, logits, sizes = self.maps((images - self.mean) / self.std)
         return deltas, logits, self.anchors(sizes, self.input_size)
+
+    def maps(self, x: Tensor) -> tuple[dict[str, Tensor], Tensor, Tensor, list[tuple[int, int]]]:
+        """Normalised input -> the maps the head reads (after the neck), its deltas, logits and
+        map sizes: the one path :meth:`raw` and the temporal models' candidates share."""
+        features = self.neck(self.backbone(x))
+        deltas, logits, sizes = self.head(features)
+        return features, deltas, logits, sizes
 
     def decode(self, deltas: Tensor, anchors: Tensor) -> Tensor:
         """Eq. 3.1: offsets ``(B, A, 4)`` on anchors ``(A, 4)`` -> boxes ``(B, A, 4)``."""
@@ -131,11 +137,7 @@ def build_detector(config: ModelConfig, weights: str | None = "config") -> Detec
     bb = config.backbone
     backbone = build_backbone(bb.name, bb.taps, bb.weights if weights == "config" else weights,
                               bb.batch_norm, bb.wide)
-    neck = None
-    if config.fpn_channels > 0:
-        depth = {tap: list(backbone.stages).index(tap) for tap in bb.taps}
-        neck = TopDownFusion(bb.taps, backbone.channels, backbone.strides, depth,
-                             config.fpn_channels)
+    neck = TopDownFusion(backbone, config.fpn_channels) if config.fpn_channels > 0 else None
     groups = group_taps_by_stride(bb.taps, backbone.strides)
     strides = [backbone.strides[g[0]] for g in groups]
     dense = [densify_shapes(s, stride, config.anchor_densify)
@@ -146,7 +148,7 @@ def build_detector(config: ModelConfig, weights: str | None = "config") -> Detec
                          [d[1] for d in dense])
     num_classes = len(config.classes)
     prior = 0.99  # initial P(background): training starts from "nothing here"
-    if config.loss.background in ("ssd", "focal"):
+    if config.loss.background in SOFTMAX_BACKGROUNDS:
         column0_bias = math.log(prior * num_classes / (1 - prior))
     else:
         column0_bias = -math.log(prior / (1 - prior))

@@ -14,16 +14,19 @@ from collections import OrderedDict
 from torch import Tensor, nn
 from torchvision.ops import FeaturePyramidNetwork
 
+from roadsight.detect.backbones import Backbone
+
 
 class TopDownFusion(nn.Module):
-    """``features`` (tap -> map) -> the same taps, each fused to ``channels`` channels."""
+    """``features`` (tap -> map) -> the same taps, each fused to ``out_channels`` channels."""
 
-    def __init__(self, taps: list[str], channels: dict[str, int], strides: dict[str, int],
-                 depth: dict[str, int], out_channels: int) -> None:
+    def __init__(self, backbone: Backbone, out_channels: int) -> None:
         super().__init__()
-        self.order = sorted(taps, key=lambda t: (strides[t], depth[t]))
-        self.fpn = FeaturePyramidNetwork([channels[t] for t in self.order], out_channels)
-        self.channels = dict.fromkeys(taps, out_channels)
+        depth = list(backbone.stages)
+        self.order = sorted(backbone.taps, key=lambda t: (backbone.strides[t], depth.index(t)))
+        self.fpn = FeaturePyramidNetwork([backbone.channels[t] for t in self.order],
+                                         out_channels)
+        self.channels = dict.fromkeys(backbone.taps, out_channels)
 
     def forward(self, features: dict[str, Tensor]) -> OrderedDict[str, Tensor]:
         return self.fpn(OrderedDict((tap, features[tap]) for tap in self.order))

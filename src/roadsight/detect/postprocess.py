@@ -15,10 +15,14 @@ import torch
 from torch import Tensor
 from torchvision.ops import batched_nms, clip_boxes_to_image
 
+# Background models whose column 0 is a softmax background class (detect.loss): they share the
+# scores, the head's initial bias and everything downstream; only their training loss differs.
+SOFTMAX_BACKGROUNDS = ("ssd", "focal")
+
 
 def class_scores(logits: Tensor, background: str) -> Tensor:
     """``(N, A, 1+C) -> (N, A, C)`` per-class probabilities."""
-    if background in ("ssd", "focal"):
+    if background in SOFTMAX_BACKGROUNDS:
         return logits.softmax(dim=-1)[..., 1:]
     # SqueezeDet: P(class) = P(object) · P(class | object).
     return torch.sigmoid(logits[..., :1]) * logits[..., 1:].softmax(dim=-1)

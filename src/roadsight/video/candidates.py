@@ -5,10 +5,10 @@ feature map of one tap. Candidates are taken before NMS on purpose: NMS is a har
 decision the LSTM should be able to revise (an occluded car whose score dipped this frame is
 exactly what temporal context can bring back).
 
-``extract_candidates`` drives the detector's own parts (resize + normalisation, backbone,
-head, anchors, eq. 3.1 decoding, class scores) — the same computation as ``Detector.raw``
-followed by ``decode``/``class_scores``, but keeping the feature maps, which the detector's
-public forward does not return.
+``extract_candidates`` drives the detector's own parts (resize + normalisation,
+``Detector.maps`` — backbone, neck, head — then anchors, eq. 3.1 decoding, class scores): the
+same computation as ``Detector.raw`` followed by ``decode``/``class_scores``, but keeping the
+feature maps, which the detector's public forward does not return.
 """
 
 from __future__ import annotations
@@ -70,8 +70,7 @@ def extract_candidates(detector, images: Tensor, k: int, tap: str | None = None,
     if tuple(images.shape[-2:]) != size:
         images = F.interpolate(images, size=size, mode="bilinear", align_corners=False)
     x = (images - detector.mean) / detector.std
-    features = detector.neck(detector.backbone(x))
-    deltas, logits, sizes = detector.head(features)
+    features, deltas, logits, sizes = detector.maps(x)
     anchors = detector.anchors(sizes, size)
     boxes = detector.decode(deltas, anchors)
     scores = class_scores(logits, detector.loss.background)

@@ -81,9 +81,8 @@ class TemporalDetector(nn.Module):
                 raise ConfigError("the ConvLSTM variant needs a one-tap detector (it replaces "
                                   f"the tap feeding the head); this one has "
                                   f"{detector.backbone.taps}: train one with "
-                                  f"model.backbone.taps=[...] naming one tap (and "
-                                  f"model.fpn_channels=0), or leave convlstm out of the "
-                                  f"variants")
+                                  f"model.backbone.taps=[...] naming one tap, or leave "
+                                  f"convlstm out of the variants")
             self.convlstm = BottleneckConvLSTM(channels, config.conv_hidden,
                                                config.conv_bottleneck)
         self._state: Any = None
