@@ -10,12 +10,14 @@
 # 512x160 (see that file for why each departs from the document's).
 # The model is synth-cpu-10m's new one (stride-16 + stride-8 taps fused by FPN, focal loss,
 # densified thin anchors, best_k 4, class weights, per-class top-k; see that file).
-# Measured on 2026-12-21 (`roadsight detect cv --config kitti-fewshot-cpu --data
+# Measured on 2026-12-21/22 (`roadsight detect cv --config kitti-fewshot-cpu --data
 # shared/data/kitti_object --data shared/data/kitti_object_val --out OUT`: each root held out
 # once, the fold trained on the other's 20 frames predicts it, both roots' out-of-fold result
 # files scored in ONE KITTI evaluation; objects per cell Car 31/62/72), one thread per run with
 # two runs sharing the 2 cores, AP|R40 Car Easy / Moderate / Hard:
 #   this preset                           22.18 / 20.71 / 18.53  (15 TP, 16 FP at Moderate)
+#   without copy-paste                    15.66 / 15.44 / 13.24  (data.augment.copy_paste.prob=0)
+#   pretrained, fine-tuned on real only   10.59 / 14.42 / 13.36  (data.synthetic.share=0)
 #   real frames only, from scratch        13.10 / 12.31 / 10.24  (data.synthetic=null)
 #   its synthetic pretraining, zero-shot   0.02 /  0.09 /  0.06  (--zero-shot)
 # Pedestrian (10 Moderate objects) and Cyclist (2) stay ~0. Time: rendering 0.4 min, the
