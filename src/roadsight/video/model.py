@@ -41,9 +41,10 @@ class VideoModelConfig:
     """The temporal part; the detector's own config is stored beside it.
 
     ``top_k`` slots: SqueezeDet's 64 pre-NMS boxes. Measured on the synthetic val sequences
-    with the demo's detector, the untrained (identity) refiner at 64 slots scores Base's mAP
-    within 0.01 (22.50 vs 22.51): the slots do not cut the detector's recall, and 4x more
-    slots would make every step 4x dearer for nothing.
+    with the demo's old one-tap detector, the untrained (identity) refiner at 64 slots scores
+    Base's mAP within 0.01 (22.50 vs 22.51), and with its two-tap FPN focal-loss successor
+    32.73 vs 32.52 (24 sequences, 16 val): the slots do not cut the detector's recall, and 4x
+    more slots would make every step 4x dearer for nothing.
     """
 
     variant: str = "FD"
