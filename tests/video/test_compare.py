@@ -35,6 +35,18 @@ def test_gain_counts_as_evidence_only_beyond_the_seed_spread() -> None:
     assert "12.00±1.00" in format_table(summary)
 
 
+def test_a_single_seed_gain_is_not_called_beyond_its_spread() -> None:
+    # One seed's std reads 0, so any positive gain would "exceed" it: that is no evidence.
+    scores = {"Base": VariantScores("Base", [], [10.0], [5.0], {"Car/moderate": [10.0]}),
+              "convlstm": VariantScores("convlstm", [0], [10.5], [4.0],
+                                        {"Car/moderate": [10.5]})}
+    summary = _summary(scores, {"Car/moderate": 50}, 600, ["0001"], [0])
+    row = next(r for r in summary["rows"] if r["variant"] == "convlstm")
+    assert row["gain_over_base"] == 0.5 and row["gain_exceeds_spread"] is None
+    line = next(x for x in format_table(summary).splitlines() if x.startswith("convlstm"))
+    assert "1 seed" in line and "yes" not in line
+
+
 def test_unknown_variant_is_refused_before_any_training(tiny_tracking: Path,
                                                         tiny_detector_checkpoint: Path,
                                                         tmp_path: Path) -> None:

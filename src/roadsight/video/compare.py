@@ -191,8 +191,10 @@ def _summary(scores: dict[str, VariantScores], counts: dict[str, int], steps: in
         rows.append({
             "variant": name, "seeds": entry.seeds, "map_r40": [round(mean, 2), round(std, 2)],
             "gain_over_base": gain,
-            # a gain is evidence only when it is larger than the variant's own seed spread
-            "gain_exceeds_spread": None if gain is None else bool(gain > std),
+            # a gain is evidence only when it is larger than the variant's own seed spread;
+            # one seed has no spread to beat (its std reads 0), so that stays undecided
+            "gain_exceeds_spread": (None if gain is None or len(entry.map_r40) < 2
+                                    else bool(gain > std)),
             "fps": round(float(np.mean(entry.fps)), 1),
             "cells": {k: [round(v, 2) for v in mean_std(values)]
                       for k, values in entry.cells.items()},
@@ -212,8 +214,9 @@ def format_table(summary: dict[str, Any]) -> str:
     for row in summary["rows"]:
         mean, std = row["map_r40"]
         gain = "" if row["gain_over_base"] is None else f"{row['gain_over_base']:+.2f}"
-        beyond = "" if row["gain_exceeds_spread"] is None else (
-            "yes" if row["gain_exceeds_spread"] else "no")
+        beyond = "" if row["gain_over_base"] is None else (
+            "1 seed" if row["gain_exceeds_spread"] is None
+            else "yes" if row["gain_exceeds_spread"] else "no")
         cells = "".join(f"{m:>9.2f}±{s:<6.2f}" for m, s in row["cells"].values())
         lines.append(f"{row['variant']:<10}{mean:>8.2f}±{std:<5.2f}{gain:>8}{beyond:>9}"
                      f"{row['fps']:>7.1f}{cells}")
