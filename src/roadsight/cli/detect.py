@@ -272,8 +272,9 @@ def predict(model_path: str, source: str, out: str, video: str | None, fps: floa
 @click.option("--calib", type=click.Path(file_okay=False), default=None,
               help="KITTI root or image folder whose frames calibrate the INT8 ranges.")
 @click.option("--calib-frames", type=click.IntRange(min=1), default=64, show_default=True,
-              help="Number of calibration frames, spread over the folder (synth-cpu-2h model, "
-                   "Car Moderate vs fp32: 16 frames -0.99 AP, 64 frames +0.01).")
+              help="Number of calibration frames, spread over the folder (measured on a "
+                   "one-tap 1248x384 synth-cpu-2h model, Car Moderate vs fp32: 16 frames "
+                   "-0.99 AP, 64 frames +0.01).")
 def export(model_path: str, fmt: str, out: str, opset: int, int8: bool, calib: str | None,
            calib_frames: int) -> None:
     """Export to ONNX: input B×3×H×W float in [0, 1] at the trained size (dynamic batch);
