@@ -12,7 +12,7 @@ from roadsight.cli.paths import OutputPath
 @click.command("demo")
 @click.option("--budget", type=click.Choice(["small", "full"]), default="small",
               show_default=True,
-              help="small: about 15 minutes on 2 idle CPU cores; full: the document's "
+              help="small: about 25 minutes on 2 idle CPU cores; full: the document's "
                    "recipes (overnight or on a GPU).")
 @click.option("--out", type=OutputPath(file_okay=False, path_type=Path), default=Path("runs/demo"),
               show_default=True, help="Folder for every stage's output and report.html.")
