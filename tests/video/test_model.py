@@ -151,7 +151,7 @@ def test_slot_variants_read_the_deepest_fused_tap_of_a_two_tap_fpn_detector(
     config = apply_overrides(tiny_detect_config, ["model.backbone.taps=[fire11,fire5]",
                                                   "model.fpn_channels=16"])
     model = _model("FD", config)
-    assert model.tap == "fire11"  # listed last or first, the deepest tap is the feature
+    assert model.tap == "fire11"  # the deepest tap is the feature, whatever the listed order
     observed = model.observe(_clip()[0])
     assert observed.features.shape[1] == 16 and observed.stride == 16
     model.reset()

@@ -41,7 +41,9 @@ class Budget:
 
 BUDGETS = {
     "small": Budget("small", object_frames=300, object_size=(624, 188),
-                    detector_preset="synth-cpu-10m", detector_steps=0, detector_estimate_s=600,
+                    detector_preset="synth-cpu-10m", detector_steps=0,
+                    # measured on 2 idle cores, 2026-12-22: 736 s (two taps + FPN)
+                    detector_estimate_s=740,
                     tracking_sequences=8, tracking_frames=80,
                     steering_frames=1500, steering_steps=1000,
                     lane_seeds=(1000, 1001, 1002, 1003, 1004), lane_steps=200),

@@ -22,7 +22,8 @@
 #   This preset as written, seeds 0 / 1 / 2 (Moderate): Car 75.5 / 52.4 / 57.4 (mean 61.8,
 #   std 9.9), Pedestrian 46.6 / 18.5 / 32.0 (mean 32.4), Cyclist 6.4 / 3.7 / 5.1 (mean 5.1);
 #   the old recipe's Car Moderate ranged 27-61 over seeds. One thread per run took 1.6-2.0 s a
-#   step with two runs sharing the cores (~17-20 min for 600 steps); the demo gives it both.
+#   step with two runs sharing the cores (~17-20 min for 600 steps); the demo gives it both
+#   cores: 12:16 for the 600 steps in a fresh-clone `make demo` on 2026-12-22.
 # Departures from the document's recipe, and why:
 # - 600 steps of batch 8 (4800 images, ~23 passes over the 210 training frames) instead of
 #   50k of batch 20: what fits 10 minutes.
