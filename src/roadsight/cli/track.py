@@ -23,6 +23,43 @@ def _overrides(pairs: tuple[str, ...]) -> dict:
     return dict(parse_override(pair) for pair in pairs)
 
 
+def _one_tracker(tracker: str | None, config: Path | None, pairs: tuple[str, ...] = ()):
+    """The tracker a command runs: ``--tracker-config``'s, else ``--tracker`` (default ours),
+    with ``--set`` pairs on top for every class; a name that contradicts the file is refused."""
+    from roadsight.track.settings import TrackerSettings, load_tracker_settings
+
+    if config is None:
+        settings = TrackerSettings(tracker or "bytetrack")
+    else:
+        settings = load_tracker_settings(config)
+        if tracker is not None and tracker != settings.tracker:
+            raise RoadsightError(f"--tracker {tracker} contradicts {config}, which configures "
+                                 f"{settings.tracker}; give one of the two")
+    return settings.tracker, settings.with_settings(_overrides(pairs)).build(
+        where=str(config) if config else "--set")
+
+
+def _settings_by_tracker(names: list[str], configs: tuple[Path, ...]) -> dict:
+    """``{tracker: TrackerSettings}`` from ``--tracker-config`` files, checked against names."""
+    from roadsight.track.settings import load_tracker_settings
+
+    found: dict = {}
+    for path in configs:
+        settings = load_tracker_settings(path)
+        if settings.tracker not in names:
+            raise RoadsightError(f"{path} configures {settings.tracker}, which --trackers "
+                                 f"({','.join(names)}) does not run")
+        if settings.tracker in found:
+            raise RoadsightError(f"two --tracker-config files for {settings.tracker}: "
+                                 f"{found[settings.tracker][0]} and {path}")
+        found[settings.tracker] = (path, settings)
+    return {name: settings for name, (_, settings) in found.items()}
+
+
+TRACKER_CONFIG_HELP = ("A tracker settings file (YAML: tracker, settings, per-class thresholds), "
+                       "e.g. written by `roadsight track fit`.")
+
+
 @click.group(name="track", cls=CheckedGroup)
 def group() -> None:
     """Online multi-object tracking by detection (SORT baseline and ours, ByteTrack-style)."""
@@ -33,19 +70,24 @@ def group() -> None:
               help="Folder of detection files SSSS.txt (KITTI tracking, 18 fields, ids -1).")
 @click.option("--out", "out_dir", required=True, type=OutputPath(file_okay=False, path_type=Path),
               help="Folder to write the track files SSSS.txt (label_02 layout plus score).")
-@click.option("--tracker", type=TRACKER_CHOICE, default="bytetrack", show_default=True,
-              help="sort = the SORT baseline; bytetrack = ours (two-stage + recovery).")
+@click.option("--tracker", type=TRACKER_CHOICE, default=None,
+              help="sort = the SORT baseline; bytetrack = ours (two-stage + recovery). "
+                   "Default: the --tracker-config file's, else bytetrack.")
+@click.option("--tracker-config", type=click.Path(path_type=Path, dir_okay=False), default=None,
+              help=TRACKER_CONFIG_HELP)
 @click.option("--seqmap", type=click.Path(path_type=Path), default=None,
               help="Only these sequences, with frame counts checked (default: every file).")
 @click.option("--set", "settings", multiple=True, metavar="KEY=VALUE",
-              help="Override a tracker parameter, e.g. --set high_score=0.6 (repeatable).")
-def run(det_dir: Path, out_dir: Path, tracker: str, seqmap: Path | None,
-        settings: tuple[str, ...]) -> None:
+              help="Override a tracker parameter for every class, e.g. --set high_score=0.6 "
+                   "(repeatable).")
+def run(det_dir: Path, out_dir: Path, tracker: str | None, tracker_config: Path | None,
+        seqmap: Path | None, settings: tuple[str, ...]) -> None:
     """Track detection files into KITTI tracking result files."""
-    from roadsight.track.runner import build_tracker, track_folder
+    from roadsight.track.runner import track_folder
 
-    done = track_folder(det_dir, out_dir, build_tracker(tracker, **_overrides(settings)), seqmap)
-    click.echo(f"{tracker}: wrote {len(done)} sequences to {out_dir}")
+    name, built = _one_tracker(tracker, tracker_config, settings)
+    done = track_folder(det_dir, out_dir, built, seqmap)
+    click.echo(f"{name}: wrote {len(done)} sequences to {out_dir}")
 
 
 @group.command(name="eval")
@@ -59,18 +101,24 @@ def run(det_dir: Path, out_dir: Path, tracker: str, seqmap: Path | None,
               help="Comma-separated trackers to compare on the same detections.")
 @click.option("--classes", default="car,pedestrian", show_default=True,
               help="Classes to score (car, pedestrian).")
+@click.option("--tracker-config", "tracker_configs", multiple=True,
+              type=click.Path(path_type=Path, dir_okay=False),
+              help=TRACKER_CONFIG_HELP + " One per tracker (repeatable); others run defaults.")
 @click.option("--json", "json_path", type=OutputPath(dir_okay=False, path_type=Path), default=None,
               help="Write {tracker: TrackEval JSON} here.")
 def evaluate(det_dir: Path, gt_dir: Path, seqmap: Path, trackers: str, classes: str,
-             json_path: Path | None) -> None:
+             tracker_configs: tuple[Path, ...], json_path: Path | None) -> None:
     """Track the same detections with each tracker and print TrackEval scores side by side."""
     from roadsight.metrics.tracking import evaluate_kitti_tracking, parse_classes
-    from roadsight.track.runner import build_tracker, track_folder
+    from roadsight.track.runner import track_folder
+    from roadsight.track.settings import TrackerSettings
 
     names = list(dict.fromkeys(n.strip() for n in trackers.split(",") if n.strip()))
     if not names:
         raise RoadsightError(f"--trackers: no tracker named in {trackers!r} (sort, bytetrack)")
-    built = {name: build_tracker(name) for name in names}  # every name checked before work
+    configured = _settings_by_tracker(names, tracker_configs)
+    # every name and file checked before work
+    built = {name: configured.get(name, TrackerSettings(name)).build() for name in names}
     wanted = parse_classes(classes)
     report = {}
     with tempfile.TemporaryDirectory(prefix="roadsight-track-") as tmp:
@@ -98,22 +146,80 @@ def evaluate(det_dir: Path, gt_dir: Path, seqmap: Path, trackers: str, classes: 
               help="Comma-separated trackers; the margin printed is last minus first.")
 @click.option("--classes", default="car,pedestrian", show_default=True,
               help="Classes to score (car, pedestrian).")
+@click.option("--tracker-config", "tracker_configs", multiple=True,
+              type=click.Path(path_type=Path, dir_okay=False),
+              help=TRACKER_CONFIG_HELP + " One per tracker (repeatable); others run defaults.")
+@click.option("--fit-det-root", type=click.Path(path_type=Path, file_okay=False), default=None,
+              help="Fit every tracker's per-class thresholds for each detection folder on the "
+                   "same detector's detections of the training sequences, found here under "
+                   "the folder's name (e.g. FIT/base/, FIT/D-s0/; `roadsight video predict "
+                   "--split training_minus_val`). Needs --fit-seqmap.")
+@click.option("--fit-seqmap", type=click.Path(path_type=Path, dir_okay=False), default=None,
+              help="The training sequences to fit on (never the --seqmap ones).")
 def compare(det_root: Path, gt_dir: Path, seqmap: Path, out_dir: Path, trackers: str,
-            classes: str) -> None:
+            classes: str, tracker_configs: tuple[Path, ...], fit_det_root: Path | None,
+            fit_seqmap: Path | None) -> None:
     """Track every detector's output with every tracker: HOTA, MOTA, IDF1, IDSW mean ± std.
 
     One row per detection source (Base, each temporal variant over its seeds), tracker and
-    class, then the HOTA margin of the last tracker over the first (ours - SORT).
+    class, then the HOTA margin of the last tracker over the first (ours - SORT). With
+    --fit-det-root, each detector's thresholds are first fitted on training sequences
+    (`track fit`, for every tracker alike); the chosen files land in OUT/<folder>/.
     """
     from roadsight.metrics.tracking import parse_classes
     from roadsight.track.compare import compare_trackers, format_rows
 
     names = [n.strip() for n in trackers.split(",") if n.strip()]
+    configured = _settings_by_tracker(names, tracker_configs)
+    if tracker_configs and fit_det_root is not None:
+        raise RoadsightError("--tracker-config and --fit-det-root both choose the thresholds; "
+                             "give one")
+    if (fit_det_root is None) != (fit_seqmap is None):
+        raise RoadsightError("--fit-det-root and --fit-seqmap go together")
     summary = compare_trackers(det_root, gt_dir, seqmap, out_dir, names,
-                               parse_classes(classes))
+                               parse_classes(classes), configured, fit_det_root, fit_seqmap)
     click.echo(format_rows(summary))
     atomic_write_text(out_dir / "compare.json", json.dumps(summary, indent=2) + "\n")
     click.echo(f"wrote {out_dir}/compare.json")
+
+
+@group.command(name="fit")
+@click.option("--det", "--detections", "det_dir", required=True, type=click.Path(path_type=Path),
+              help="Detection files SSSS.txt of the sequences to fit on (18 fields, ids -1), "
+                   "e.g. `roadsight video predict --split training_minus_val`.")
+@click.option("--gt", "gt_dir", required=True, type=click.Path(path_type=Path),
+              help="KITTI tracking root (or its label_02 folder) with the ground truth.")
+@click.option("--seqmap", required=True, type=click.Path(path_type=Path),
+              help="The fitting sequences: training ones, never those you report on.")
+@click.option("--tracker", type=TRACKER_CHOICE, default="bytetrack", show_default=True,
+              help="Which tracker's thresholds to fit.")
+@click.option("--classes", default="car,pedestrian", show_default=True,
+              help="Classes to fit thresholds for (car, pedestrian); others keep defaults.")
+@click.option("--set", "settings", multiple=True, metavar="KEY=VALUE",
+              help="A parameter held fixed for every class while fitting (repeatable).")
+@click.option("--out", "out_path", required=True,
+              type=OutputPath(dir_okay=False, path_type=Path),
+              help="Settings file (YAML) to write: the chosen thresholds per class and every "
+                   "grid point's HOTA; pass it to run / eval / compare / predict "
+                   "--tracker-config.")
+def fit(det_dir: Path, gt_dir: Path, seqmap: Path, tracker: str, classes: str,
+        settings: tuple[str, ...], out_path: Path) -> None:
+    """Choose each class's score thresholds by HOTA on training sequences (grid search).
+
+    A detector's scores differ by class (a focal-loss detector scores pedestrians lower than
+    cars), so one threshold for all classes starves one of them. SORT's grid is its input
+    threshold; ours' is the high-stage, low-stage and birth thresholds. Fit both trackers the
+    same way before comparing them, and score them on sequences not used here.
+    """
+    from roadsight.metrics.tracking import parse_classes
+    from roadsight.track.fit import fit_thresholds, format_fit
+    from roadsight.track.settings import save_tracker_settings
+
+    fitted = fit_thresholds(det_dir, gt_dir, seqmap, tracker, parse_classes(classes),
+                            base=_overrides(settings))
+    save_tracker_settings(fitted, out_path)
+    click.echo(format_fit(fitted))
+    click.echo(f"wrote {out_path}")
 
 
 @group.command(name="perturb")
@@ -168,16 +274,19 @@ def perturb(gt_dir: Path, out_dir: Path, seqmap: Path | None, drop: float, jitte
 @click.option("--out", required=True, type=OutputPath(),
               help="annotated.mp4 (a video), annotated.gif, or a folder for numbered PNG "
                    "frames.")
-@click.option("--tracker", type=TRACKER_CHOICE, default="bytetrack", show_default=True,
-              help="Which tracker links the detections.")
+@click.option("--tracker", type=TRACKER_CHOICE, default=None,
+              help="Which tracker links the detections. Default: the --tracker-config "
+                   "file's, else bytetrack (ours).")
+@click.option("--tracker-config", type=click.Path(path_type=Path, dir_okay=False), default=None,
+              help=TRACKER_CONFIG_HELP)
 @click.option("--trail", type=click.IntRange(min=0), default=15, show_default=True,
               help="How many past positions each track's trail shows.")
 @click.option("--fps", type=click.FloatRange(min=0, min_open=True), default=10.0,
               show_default=True,
               help="Frame rate of the written video (KITTI: 10).")
 @click.option("--device", default="cpu", show_default=True, help="cpu, cuda or auto.")
-def predict(model_path: str, source: str, out: str, tracker: str, trail: int, fps: float,
-            device: str) -> None:
+def predict(model_path: str, source: str, out: str, tracker: str | None,
+            tracker_config: Path | None, trail: int, fps: float, device: str) -> None:
     """Detect and track SOURCE (a video file or a folder of frames), draw ids and trails."""
     import torch
 
@@ -186,9 +295,9 @@ def predict(model_path: str, source: str, out: str, tracker: str, trail: int, fp
     from roadsight.detect.predictor import to_input
     from roadsight.report.video import frames_target, write_frames
     from roadsight.track.annotate import TrackDrawer, read_frames, track_stream
-    from roadsight.track.runner import build_tracker
 
     frames_target(out)  # a suffix we cannot write is refused before the model loads
+    tracker, built = _one_tracker(tracker, tracker_config)
     chosen = resolve_device(device)
     model = load_model(model_path).to(chosen)
     detector = getattr(model, "detector", model)   # a video model wraps its detector
@@ -202,7 +311,7 @@ def predict(model_path: str, source: str, out: str, tracker: str, trail: int, fp
         return {k: v.cpu().numpy() for k, v in found.items()}
 
     draw = TrackDrawer(trail)
-    stream = track_stream(detect, read_frames(source), build_tracker(tracker), detector.classes)
+    stream = track_stream(detect, read_frames(source), built, detector.classes)
     count = write_frames((draw(rgb, tracks) for rgb, tracks in stream), out, fps)
     click.echo(f"{count} frames tracked with {tracker}; wrote {out}")
 

@@ -11,12 +11,13 @@ makes tracking better, and whether our tracker beats SORT on learned detections 
 from __future__ import annotations
 
 import re
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any
 
 from roadsight.core.errors import RoadsightError
 from roadsight.metrics.spread import mean_std
+from roadsight.track.settings import TrackerSettings
 
 METRICS = ("HOTA", "MOTA", "IDF1", "IDSW")
 _SEEDED = re.compile(r"^(?P<variant>.+)-s(?P<seed>\d+)$")
@@ -39,18 +40,52 @@ def detection_sources(det_root: str | Path) -> dict[str, list[Path]]:
 
 def compare_trackers(det_root: str | Path, gt_dir: str | Path, seqmap: str | Path,
                      out_dir: str | Path, trackers: Sequence[str] = ("sort", "bytetrack"),
-                     classes: Sequence[str] = ("car", "pedestrian")) -> dict[str, Any]:
-    """Track every detection folder with every tracker; mean ± std per variant and class."""
-    from roadsight.metrics.tracking import evaluate_kitti_tracking
-    from roadsight.track.runner import build_tracker, track_folder
+                     classes: Sequence[str] = ("car", "pedestrian"),
+                     settings: Mapping[str, TrackerSettings] | None = None,
+                     fit_root: str | Path | None = None,
+                     fit_seqmap: str | Path | None = None) -> dict[str, Any]:
+    """Track every detection folder with every tracker; mean ± std per variant and class.
 
-    rows = []
-    for variant, folders in detection_sources(det_root).items():
+    ``settings``: per tracker name, a settings file's content (e.g. thresholds that
+    ``track fit`` chose on training sequences); a tracker without one runs its defaults.
+    ``fit_root`` (with ``fit_seqmap``, the training sequences): instead, every detection
+    folder gets each tracker's per-class thresholds fitted on the same detector's detections
+    of the training sequences, ``fit_root/<folder name>/`` — each detector has its own score
+    scale (the temporal variants rescore the still detector's boxes), and both trackers get
+    the same fit. The fitted files are written beside the tracks,
+    ``OUT/<folder>/<tracker>.yaml``.
+    """
+    from roadsight.metrics.tracking import evaluate_kitti_tracking
+    from roadsight.track.fit import fit_thresholds
+    from roadsight.track.runner import track_folder
+    from roadsight.track.settings import save_tracker_settings
+
+    settings = dict(settings or {})
+    if (fit_root is None) != (fit_seqmap is None):
+        raise RoadsightError("fitting per detector needs both the training detections' root "
+                             "and the training seqmap")
+    if fit_root is not None and settings:
+        raise RoadsightError("give settings files or a fitting root, not both")
+    sources = detection_sources(det_root)
+    if fit_root is not None:   # every fitting folder checked before the first (slow) fit
+        missing = [f.name for group in sources.values() for f in group
+                   if not (Path(fit_root) / f.name).is_dir()]
+        if missing:
+            raise RoadsightError(f"{fit_root}: no training detections for "
+                                 f"{', '.join(missing)} (expected {fit_root}/<folder>/SSSS.txt)")
+    rows, used = [], {}
+    for variant, folders in sources.items():
         for tracker in trackers:
             per_seed: dict[str, dict[str, list[float]]] = {}
             for folder in folders:
                 out = Path(out_dir) / folder.name / tracker
-                track_folder(folder, out, build_tracker(tracker), seqmap, progress=False)
+                chosen = settings.get(tracker, TrackerSettings(tracker))
+                if fit_root is not None:
+                    chosen = fit_thresholds(Path(fit_root) / folder.name, gt_dir, fit_seqmap,
+                                            tracker, classes, progress=False)
+                    save_tracker_settings(chosen, Path(out_dir) / folder.name / f"{tracker}.yaml")
+                    used.setdefault(folder.name, {})[tracker] = chosen.classes
+                track_folder(folder, out, chosen.build(), seqmap, progress=False)
                 result = evaluate_kitti_tracking(gt_dir, out, seqmap, classes=tuple(classes))
                 for cls, values in result.classes.items():
                     cell = per_seed.setdefault(cls, {m: [] for m in METRICS})
@@ -60,7 +95,10 @@ def compare_trackers(det_root: str | Path, gt_dir: str | Path, seqmap: str | Pat
                 rows.append({"detections": variant, "tracker": tracker, "class": cls,
                              "runs": len(folders),
                              **{m: [round(x, 2) for x in mean_std(v)] for m, v in cell.items()}})
-    return {"rows": rows, "margins": _margins(rows, trackers)}
+    if fit_root is None:
+        used = {t: {"settings": settings[t].settings, "classes": settings[t].classes}
+                for t in trackers if t in settings}
+    return {"rows": rows, "margins": _margins(rows, trackers), "tracker_settings": used}
 
 
 def _margins(rows: list[dict[str, Any]], trackers: Sequence[str]) -> list[dict[str, Any]]:
