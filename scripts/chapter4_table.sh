@@ -11,9 +11,10 @@
 #    for seeds 0, 1, 2, mean ± std per cell and each gain set against the seed spread;
 # 3. `roadsight track compare`: SORT and ours on Base's and every variant's detections
 #    (HOTA / MOTA / IDF1 / IDSW, mean ± std over seeds), with the published thresholds;
-# 4. the same with per-class score thresholds that `roadsight track fit` chose for each
-#    tracker on Base's detections of the *training* sequences (the val sequences stay unseen
-#    by the fit; the focal-loss detector scores pedestrians lower than cars).
+# 4. the same with per-class score thresholds fitted for each tracker and each detector on
+#    that detector's detections of the *training* sequences (`track compare --fit-det-root`;
+#    the val sequences stay unseen by the fit; the focal-loss detector scores pedestrians
+#    lower than cars, and every temporal variant rescales the scores its own way).
 # DETECTOR.pt is a detector trained at the same input size (e.g. the demo's
 # runs/demo/detector-train/run/checkpoints/last.pt; the ConvLSTM row needs a one-tap detector:
 # with the demo's two-tap one pass --variants D,F,FD). On 2 CPU cores the default budget
@@ -37,15 +38,18 @@ fi
 "$roadsight" track compare --det-root "$out/compare/detections" --gt "$data/training" \
   --seqmap "$data/training/evaluate_tracking.seqmap.val" --out "$out/tracks" \
   | tee "$out/tracking.txt"
-"$roadsight" video predict --model "$detector" --data "$data/training" \
-  --split training_minus_val --out "$out/fit/detections"
-for tracker in sort bytetrack; do
-  "$roadsight" track fit --det "$out/fit/detections" --gt "$data/training" \
-    --seqmap "$data/training/evaluate_tracking.seqmap.training_minus_val" \
-    --tracker "$tracker" --out "$out/fit/$tracker.yaml"
+fit_seqmap="$data/training/evaluate_tracking.seqmap.training_minus_val"
+for folder in "$out"/compare/detections/*/; do
+  name=$(basename "$folder")
+  model="$out/compare/runs/$name/checkpoints/last.pt"
+  [ "$name" = base ] && model="$detector"
+  [ -f "$out/fit/detections/$name/.done" ] && continue
+  "$roadsight" video predict --model "$model" --data "$data/training" \
+    --split training_minus_val --out "$out/fit/detections/$name"
+  touch "$out/fit/detections/$name/.done"
 done
 "$roadsight" track compare --det-root "$out/compare/detections" --gt "$data/training" \
   --seqmap "$data/training/evaluate_tracking.seqmap.val" --out "$out/tracks-fitted" \
-  --tracker-config "$out/fit/sort.yaml" --tracker-config "$out/fit/bytetrack.yaml" \
+  --fit-det-root "$out/fit/detections" --fit-seqmap "$fit_seqmap" \
   | tee "$out/tracking-fitted.txt"
 echo "tables: $out/table_4_1.txt $out/tracking.txt $out/tracking-fitted.txt"
