@@ -51,11 +51,11 @@ class TrackerSettings:
 
         prefix = f"{where}: " if where else ""
         try:
-            build_tracker(self.tracker, **self.settings)
+            fallback = build_tracker(self.tracker, **self.settings)
         except RoadsightError as problem:
             raise ConfigError(f"{prefix}settings: {problem}") from None
         if not self.classes:
-            return build_tracker(self.tracker, **self.settings)
+            return fallback
         trackers = {}
         for name, own in self.classes.items():
             try:
