@@ -17,11 +17,16 @@
 #                                           7.8, 2.0)
 #     + focal background (gamma 2):         Car 66.2, Ped 25.4, Cyc 6.2
 #     + FPN fusion of the taps, 128 ch:     Car 64.1, Ped 39.8, Cyc 7.7
-#   (weight averaging, loop.ema_decay 0.99, on top of focal: Car 68.4, Ped 24.5, Cyc 4.9: no
-#   clear gain, left off). channels_last: the same values, ~18% faster steps on this CPU.
-#   This preset as written, seeds 0 / 1 / 2 (Moderate): Car 75.5 / 52.4 / 57.4 (mean 61.8,
-#   std 9.9), Pedestrian 46.6 / 18.5 / 32.0 (mean 32.4), Cyclist 6.4 / 3.7 / 5.1 (mean 5.1);
-#   the old recipe's Car Moderate ranged 27-61 over seeds. One thread per run took 1.6-2.0 s a
+#   channels_last: the same values, ~18% faster steps on this CPU.
+#     + weight averaging (loop.ema_decay 0.99; training unchanged, the averaged weights are
+#       evaluated and saved), seeds 0 / 1 / 2 (Moderate), without -> with:
+#       Car        75.5 / 52.4 / 57.4 -> 74.6 / 54.7 / 56.3  (mean 61.8 -> 61.8)
+#       Pedestrian 46.6 / 18.5 / 32.0 -> 45.2 / 20.0 / 35.9  (mean 32.4 -> 33.7)
+#       Cyclist     6.4 /  3.7 /  5.1 ->  6.1 /  3.7 /  5.3  (mean 5.1 -> 5.0)
+#   so with it every seed has Car >= 35, Pedestrian >= 20 (seed 1 by 0.03) and a cyclist
+#   found; Car Moderate ranges 54.7-74.6 over the 3 seeds (range 19.9; 23.1 without; the old
+#   recipe's ranged 27-61). On top of focal without FPN it gave no clear gain (seed 0: Car 68.4,
+#   Ped 24.5, Cyc 4.9 against 66.2 / 25.4 / 6.2). One thread per run took 1.6-2.0 s a
 #   step with two runs sharing the cores (~17-20 min for 600 steps); the demo gives it both
 #   cores: 12:16 for the 600 steps in a fresh-clone `make demo` on 2026-12-22.
 # Departures from the document's recipe, and why:
@@ -60,6 +65,7 @@ optim:
   warmup_steps: 30
 loop:
   channels_last: true
+  ema_decay: 0.99
   grad_clip: 10.0
   steps: 600
   log_every: 10
