@@ -24,11 +24,13 @@
 #       Pedestrian 46.6 / 18.5 / 32.0 -> 45.2 / 20.0 / 35.9  (mean 32.4 -> 33.7)
 #       Cyclist     6.4 /  3.7 /  5.1 ->  6.1 /  3.7 /  5.3  (mean 5.1 -> 5.0)
 #   so with it every seed has Car >= 35, Pedestrian >= 20 (seed 1 by 0.03) and a cyclist
-#   found; Car Moderate ranges 54.7-74.6 over the 3 seeds (range 19.9; 23.1 without; the old
-#   recipe's ranged 27-61). On top of focal without FPN it gave no clear gain (seed 0: Car 68.4,
+#   found (a fourth seed, run as a check after the choice: Car 67.4 -> 65.9, Pedestrian
+#   19.8 -> 20.8, Cyclist 6.2 -> 5.2); Car Moderate ranges 54.7-74.6 over seeds 0-2
+#   (range 19.9; 23.1 without; the old recipe's ranged 27-61). On top of focal without FPN it gave no clear gain (seed 0: Car 68.4,
 #   Ped 24.5, Cyc 4.9 against 66.2 / 25.4 / 6.2). One thread per run took 1.6-2.0 s a
 #   step with two runs sharing the cores (~17-20 min for 600 steps); the demo gives it both
-#   cores: 12:16 for the 600 steps in a fresh-clone `make demo` on 2026-12-22.
+#   cores: 12:16 for the 600 steps in a fresh-clone `make demo` on 2026-12-22, 10:30 with
+#   weight averaging (a quieter machine; the averaging's own cost is small).
 # Departures from the document's recipe, and why:
 # - 600 steps of batch 8 (4800 images, ~23 passes over the 210 training frames) instead of
 #   50k of batch 20: what fits 10 minutes.
