@@ -11,6 +11,7 @@ import yaml
 from click.testing import CliRunner
 
 from roadsight.cli.main import main, main_group
+from roadsight.core.config import save_config
 from roadsight.core.errors import ConfigError
 from roadsight.formats.kitti_tracking import (
     SeqmapEntry,
@@ -24,11 +25,7 @@ from roadsight.track.fit import fit_thresholds, threshold_grid
 from roadsight.track.per_class import PerClassTracker
 from roadsight.track.perturb import PerturbConfig, perturb_sequence
 from roadsight.track.runner import build_tracker, track_sequence
-from roadsight.track.settings import (
-    TrackerSettings,
-    load_tracker_settings,
-    save_tracker_settings,
-)
+from roadsight.track.settings import TrackerSettings, load_tracker_settings
 
 SEQ, FRAMES = "0002", 233   # real KITTI labels with cars, pedestrians and cyclists
 
@@ -93,7 +90,7 @@ def test_settings_file_round_trip_and_errors_name_the_file(tmp_path: Path) -> No
     settings = TrackerSettings("bytetrack", settings={"lost_buffer": 20},
                                classes={"Car": {"high_score": 0.55}})
     path = tmp_path / "ours.yaml"
-    save_tracker_settings(settings, path)
+    save_config(settings, path)
     assert load_tracker_settings(path) == settings
     assert isinstance(settings.build(), PerClassTracker)
     assert not isinstance(TrackerSettings("sort").build(), PerClassTracker)

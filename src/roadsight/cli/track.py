@@ -56,6 +56,10 @@ def _settings_by_tracker(names: list[str], configs: tuple[Path, ...]) -> dict:
     return {name: settings for name, (_, settings) in found.items()}
 
 
+# Shared by every command that scores against labels (eval, compare, fit).
+GT_OPTION = click.option("--gt", "gt_dir", required=True, type=click.Path(path_type=Path),
+                         help="KITTI tracking root (or its label_02 folder) with the ground "
+                              "truth.")
 TRACKER_CONFIG_HELP = ("A tracker settings file (YAML: tracker, settings, per-class thresholds), "
                        "e.g. written by `roadsight track fit`.")
 
@@ -93,8 +97,7 @@ def run(det_dir: Path, out_dir: Path, tracker: str | None, tracker_config: Path 
 @group.command(name="eval")
 @click.option("--det", "--detections", "det_dir", required=True, type=click.Path(path_type=Path),
               help="Folder of detection files SSSS.txt (18 fields, ids -1).")
-@click.option("--gt", "gt_dir", required=True, type=click.Path(path_type=Path),
-              help="KITTI tracking root (or its label_02 folder) with the ground truth.")
+@GT_OPTION
 @click.option("--seqmap", required=True, type=click.Path(path_type=Path),
               help="Sequences to track and score ('SSSS empty 000000 NNNNNN').")
 @click.option("--trackers", default="sort,bytetrack", show_default=True,
@@ -136,8 +139,7 @@ def evaluate(det_dir: Path, gt_dir: Path, seqmap: Path, trackers: str, classes: 
 @click.option("--det-root", required=True, type=click.Path(path_type=Path, file_okay=False),
               help="Folder of detection folders: base/ and <variant>-s<seed>/ (as `roadsight "
                    "video compare` writes them under OUT/detections).")
-@click.option("--gt", "gt_dir", required=True, type=click.Path(path_type=Path),
-              help="KITTI tracking root (or its label_02 folder) with the ground truth.")
+@GT_OPTION
 @click.option("--seqmap", required=True, type=click.Path(path_type=Path),
               help="Sequences to track and score ('SSSS empty 000000 NNNNNN').")
 @click.option("--out", "out_dir", required=True, type=OutputPath(file_okay=False, path_type=Path),
@@ -187,8 +189,7 @@ def compare(det_root: Path, gt_dir: Path, seqmap: Path, out_dir: Path, trackers:
 @click.option("--det", "--detections", "det_dir", required=True, type=click.Path(path_type=Path),
               help="Detection files SSSS.txt of the sequences to fit on (18 fields, ids -1), "
                    "e.g. `roadsight video predict --split training_minus_val`.")
-@click.option("--gt", "gt_dir", required=True, type=click.Path(path_type=Path),
-              help="KITTI tracking root (or its label_02 folder) with the ground truth.")
+@GT_OPTION
 @click.option("--seqmap", required=True, type=click.Path(path_type=Path),
               help="The fitting sequences: training ones, never those you report on.")
 @click.option("--tracker", type=TRACKER_CHOICE, default="bytetrack", show_default=True,
@@ -211,13 +212,13 @@ def fit(det_dir: Path, gt_dir: Path, seqmap: Path, tracker: str, classes: str,
     threshold; ours' is the high-stage, low-stage and birth thresholds. Fit both trackers the
     same way before comparing them, and score them on sequences not used here.
     """
+    from roadsight.core.config import save_config
     from roadsight.metrics.tracking import parse_classes
     from roadsight.track.fit import fit_thresholds, format_fit
-    from roadsight.track.settings import save_tracker_settings
 
     fitted = fit_thresholds(det_dir, gt_dir, seqmap, tracker, parse_classes(classes),
                             base=_overrides(settings))
-    save_tracker_settings(fitted, out_path)
+    save_config(fitted, out_path)  # atomic: a half-written file never replaces a good one
     click.echo(format_fit(fitted))
     click.echo(f"wrote {out_path}")
 

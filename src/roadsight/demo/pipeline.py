@@ -42,7 +42,8 @@ class Budget:
 BUDGETS = {
     "small": Budget("small", object_frames=300, object_size=(624, 188),
                     detector_preset="synth-cpu-10m", detector_steps=0,
-                    # measured on 2 idle cores, 2026-12-22: 736 s (two taps + FPN)
+                    # measured in fresh-clone demos on 2 cores, 2026-12-22: 736 s (two
+                    # taps + FPN), 630 s with weight averaging on a quieter machine
                     detector_estimate_s=740,
                     tracking_sequences=8, tracking_frames=80,
                     steering_frames=1500, steering_steps=1000,

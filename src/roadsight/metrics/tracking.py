@@ -47,7 +47,8 @@ TRACKEVAL_CLASSES = ("car", "pedestrian")
 METRIC_KEYS = ("HOTA", "DetA", "AssA", "LocA", "MOTA", "MOTP", "IDSW", "Frag", "MT", "ML",
                "IDF1")
 _COUNT_KEYS = ("IDSW", "Frag", "MT", "ML")
-_KITTI_TYPE = {"car": "Car", "pedestrian": "Pedestrian"}
+# TrackEval's class names -> the KITTI label type they score.
+KITTI_TYPE = {"car": "Car", "pedestrian": "Pedestrian"}
 # TrackEval only accepts these split names in the seqmap file name; the name is cosmetic for
 # us (the user's seqmap lists the sequences), so we always use one of them.
 _SPLIT = "training"
@@ -111,7 +112,7 @@ def _result_dir(res_dir: Path) -> Path:
 def _check_inputs(labels: Path, results: Path, entries: Sequence[SeqmapEntry],
                   classes: Sequence[str]) -> None:
     """Everything TrackEval would choke on, reported our way (path:line or one line)."""
-    wanted = {_KITTI_TYPE[c] for c in classes}
+    wanted = {KITTI_TYPE[c] for c in classes}
     for entry in entries:
         if entry.start != 0:
             raise RoadsightError(f"seqmap: sequence {entry.name} starts at frame {entry.start};"

@@ -55,10 +55,10 @@ def compare_trackers(det_root: str | Path, gt_dir: str | Path, seqmap: str | Pat
     the same fit. The fitted files are written beside the tracks,
     ``OUT/<folder>/<tracker>.yaml``.
     """
+    from roadsight.core.config import save_config
     from roadsight.metrics.tracking import evaluate_kitti_tracking
     from roadsight.track.fit import fit_thresholds
     from roadsight.track.runner import track_folder
-    from roadsight.track.settings import save_tracker_settings
 
     settings = dict(settings or {})
     if (fit_root is None) != (fit_seqmap is None):
@@ -83,7 +83,7 @@ def compare_trackers(det_root: str | Path, gt_dir: str | Path, seqmap: str | Pat
                 if fit_root is not None:
                     chosen = fit_thresholds(Path(fit_root) / folder.name, gt_dir, fit_seqmap,
                                             tracker, classes, progress=False)
-                    save_tracker_settings(chosen, Path(out_dir) / folder.name / f"{tracker}.yaml")
+                    save_config(chosen, Path(out_dir) / folder.name / f"{tracker}.yaml")
                     used.setdefault(folder.name, {})[tracker] = chosen.classes
                 track_folder(folder, out, chosen.build(), seqmap, progress=False)
                 result = evaluate_kitti_tracking(gt_dir, out, seqmap, classes=tuple(classes))

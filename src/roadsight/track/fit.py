@@ -21,9 +21,9 @@ from typing import Any
 from tqdm import tqdm
 
 from roadsight.core.errors import RoadsightError
+from roadsight.metrics.tracking import KITTI_TYPE
 from roadsight.track.settings import TrackerSettings
 
-KITTI_TYPE = {"car": "Car", "pedestrian": "Pedestrian"}
 _STEPS = (0.2, 0.3, 0.4, 0.5, 0.6, 0.7)
 
 

@@ -16,6 +16,7 @@ confirmation count frames, not detections.
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping
+from dataclasses import fields, replace
 
 import numpy as np
 
@@ -58,17 +59,12 @@ class PerClassTracker:
             index = np.flatnonzero(names == name)
             tracks = tracker.update(boxes[index], scores[index], classes[index])
             ids = np.array([self._global_id(name, int(i)) for i in tracks.track_id], np.int64)
-            parts.append(FrameTracks(track_id=ids, boxes=tracks.boxes, scores=tracks.scores,
-                                     classes=tracks.classes, detection=index[tracks.detection]))
-        return FrameTracks(
-            track_id=np.concatenate([p.track_id for p in parts]) if parts else np.zeros(0, int),
-            boxes=np.concatenate([p.boxes for p in parts]) if parts else np.zeros((0, 4)),
-            scores=np.concatenate([p.scores for p in parts]) if parts else np.zeros(0),
-            classes=(np.concatenate([p.classes for p in parts]) if parts
-                     else classes[:0]).astype(classes.dtype, copy=False),
-            detection=(np.concatenate([p.detection for p in parts]) if parts
-                       else np.zeros(0, np.int64)),
-        )
+            parts.append(replace(tracks, track_id=ids, detection=index[tracks.detection]))
+        if not parts:   # no class configured and none detected yet
+            return FrameTracks(np.zeros(0, np.int64), np.zeros((0, 4)), np.zeros(0),
+                               classes[:0], np.zeros(0, np.int64))
+        return FrameTracks(*(np.concatenate([getattr(p, f.name) for p in parts])
+                             for f in fields(FrameTracks)))
 
     def _caught_up(self, tracker: OnlineTracker) -> OnlineTracker:
         """A fresh tracker for a class first seen now, stepped through the frames it missed."""

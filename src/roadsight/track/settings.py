@@ -1,7 +1,8 @@
 """A tracker settings file: which tracker, its parameters, and per-class thresholds.
 
-``roadsight track fit`` writes one (the thresholds it chose on training sequences, and the
-scores behind the choice); ``track run / eval / compare / predict --tracker-config`` read it.
+``roadsight track fit`` writes one with ``core.config.save_config`` (the thresholds it chose on
+training sequences, and the scores behind the choice); ``track run / eval / compare / predict
+--tracker-config`` read it.
 Layout (YAML)::
 
     tracker: bytetrack            # or sort
@@ -18,7 +19,7 @@ from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
-from roadsight.core.config import load_config, save_config
+from roadsight.core.config import load_config
 from roadsight.core.errors import ConfigError, RoadsightError
 from roadsight.track.state import OnlineTracker
 
@@ -76,7 +77,3 @@ def load_tracker_settings(path: str | Path) -> TrackerSettings:
     loaded.build(where=str(path))
     return loaded
 
-
-def save_tracker_settings(settings: TrackerSettings, path: str | Path) -> None:
-    """Write a settings file atomically (a half-written file never replaces a good one)."""
-    save_config(settings, path)
