@@ -90,6 +90,16 @@ def test_pooled_out_of_fold_results_are_scored_once(tmp_path, two_roots, tiny_co
     mtime = (tmp_path / "cv" / "fold-0" / "checkpoints" / "last.pt").stat().st_mtime_ns
     crossval(config, two_roots, tmp_path / "cv", name="tiny", progress=False)
     assert (tmp_path / "cv" / "fold-0" / "checkpoints" / "last.pt").stat().st_mtime_ns == mtime
+    # The config's post-processing scores the reused folds: at most one box per frame now.
+    def most_rows() -> int:
+        return max(len(p.read_text().splitlines())
+                   for p in (tmp_path / "cv" / "data").glob("*.txt"))
+
+    assert most_rows() > 1
+    one = apply_overrides(config, ["model.postprocess.max_detections=1"])
+    crossval(one, two_roots, tmp_path / "cv", name="tiny", progress=False)
+    assert most_rows() == 1
+    crossval(config, two_roots, tmp_path / "cv", name="tiny", progress=False)
     table = markdown_table([cv.to_json_dict()])
     assert table_of_files([tmp_path / "cv"]) == table
     easy = cv.counts["Car"]["easy"]

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 import torch
 
 from roadsight.core.config import config_to_dict
@@ -10,11 +11,14 @@ from roadsight.detect.model import build_detector
 from roadsight.detect.predictor import OnnxPredictor, TorchPredictor, to_input
 
 
-def test_onnx_export_matches_pytorch(tmp_path, tiny_config) -> None:
+@pytest.mark.parametrize("test_time", [False, True], ids=["plain", "flip-and-voting"])
+def test_onnx_export_matches_pytorch(tmp_path, tiny_config, test_time) -> None:
     from roadsight.detect.export import export_onnx
 
     torch.manual_seed(0)
-    config = tiny_config(**{"postprocess.score_threshold": 0.0})
+    config = tiny_config(**{"postprocess.score_threshold": 0.0,
+                            "postprocess.test_time_flip": test_time,
+                            "postprocess.box_voting": 0.5 if test_time else 0.0})
     model = build_detector(config).eval()
     for module in model.modules():  # non-trivial BatchNorm statistics, as after training
         if isinstance(module, torch.nn.BatchNorm2d):
@@ -32,7 +36,7 @@ def test_onnx_export_matches_pytorch(tmp_path, tiny_config) -> None:
     x = to_input(images, model.input_size)
     raw = onnx_predictor.raw(x)  # batch of 3 through a graph exported with batch 1
     with torch.no_grad():
-        deltas, logits, _ = model.raw(x)
+        deltas, logits, _ = model.predict_raw(x)
     np.testing.assert_allclose(raw["deltas"], deltas.numpy(), atol=1e-4)
     np.testing.assert_allclose(raw["logits"], logits.numpy(), atol=1e-4)
     ours, theirs = TorchPredictor(model)(images), onnx_predictor(images)

@@ -156,3 +156,22 @@ def test_bfloat16_head_outputs_give_the_float32_loss() -> None:
                            CODER)
     assert torch.isfinite(half["loss"])
     assert half["loss_box"].item() == pytest.approx(exact["loss_box"].item(), rel=1e-6)
+
+
+def test_box_voting_averages_the_overlapping_boxes_of_the_kept_ones_class_by_score() -> None:
+    # Box 0 (0.9) suppresses box 1 (0.6, IoU 0.68) in NMS; voting pulls box 0 toward it.
+    # Box 2 is the same class but overlaps box 0 by IoU < 0.5: not a voter. Box 3 overlaps
+    # box 0 exactly but is another class: not a voter either (and kept in its own class).
+    boxes = torch.tensor([[[10.0, 10.0, 50.0, 50.0], [14.0, 14.0, 54.0, 54.0],
+                           [30.0, 30.0, 70.0, 70.0], [10.0, 10.0, 50.0, 50.0]]])
+    scores = torch.tensor([[[0.9, 0.0], [0.6, 0.0], [0.3, 0.0], [0.0, 0.8]]])
+    plain = Postprocess(score_threshold=0.05, nms_iou=0.4)(boxes, scores, (100, 100))[0]
+    voted = Postprocess(score_threshold=0.05, nms_iou=0.4, box_voting=0.5)(
+        boxes, scores, (100, 100))[0]
+    assert voted["labels"].tolist() == plain["labels"].tolist() == [1, 2, 1]
+    torch.testing.assert_close(voted["scores"], plain["scores"])
+    expected = (0.9 * boxes[0, 0] + 0.6 * boxes[0, 1]) / 1.5  # 11.6, 11.6, 51.6, 51.6
+    torch.testing.assert_close(voted["boxes"][0], expected)
+    torch.testing.assert_close(voted["boxes"][1], boxes[0, 3])  # alone in its class
+    torch.testing.assert_close(voted["boxes"][2], boxes[0, 2])  # box 0 is no voter of it
+    torch.testing.assert_close(plain["boxes"][0], boxes[0, 0])

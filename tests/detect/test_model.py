@@ -109,3 +109,24 @@ def test_fpn_neck_feeds_the_deep_tap_into_the_fine_map_and_round_trips(tmp_path)
     again = roadsight.load(tmp_path / "m.pt")
     with torch.no_grad():
         torch.testing.assert_close(again.raw(x)[1], fused.raw(x)[1])
+
+
+def test_test_time_flip_adds_the_mirrored_images_boxes_in_the_images_own_frame(tiny_config
+                                                                              ) -> None:
+    torch.manual_seed(0)
+    model = build_detector(tiny_config()).eval()
+    torch.nn.init.normal_(model.head.convs[0].weight, std=0.1)  # offsets that are not ~0
+    image = torch.rand(1, 3, 48, 96)
+    with torch.no_grad():
+        deltas, logits, anchors = model.raw(image)
+        m_deltas, m_logits, _ = model.raw(image.flip(-1))
+        model.postprocess.test_time_flip = True
+        both_deltas, both_logits, both_anchors = model.predict_raw(image)
+    n = anchors.shape[0]
+    assert both_deltas.shape == (1, 2 * n, 4) and both_anchors.shape == (2 * n, 4)
+    torch.testing.assert_close(both_logits, torch.cat([logits, m_logits], dim=1))
+    decoded = model.decode(both_deltas, both_anchors)[0]
+    torch.testing.assert_close(decoded[:n], model.decode(deltas, anchors)[0])
+    on_mirror = model.decode(m_deltas, anchors)[0]  # boxes in the mirrored image's pixels
+    x1, y1, x2, y2 = on_mirror.unbind(1)
+    torch.testing.assert_close(decoded[n:], torch.stack([96 - x2, y1, 96 - x1, y2], 1))

@@ -52,6 +52,12 @@ def test_synthetic_data_is_rendered_and_pretrained_once(tiny_kitti, tiny_config,
     other = kitti_root_factory(tmp_path / "other", 3, seed=9)
     train(config, [other], tmp_path / "two", progress=False)  # another real root: same cache
     assert pretrained[0].stat().st_mtime_ns == before
+    # Post-processing does not change training: a config that only changes it keeps the cache.
+    boxes = apply_overrides(config, ["model.postprocess.box_voting=0.5",
+                                     "model.postprocess.test_time_flip=true"])
+    train(boxes, [other], tmp_path / "three", progress=False)
+    assert list((tmp_path / "cache").glob("pretrain-*/checkpoints/last.pt")) == pretrained
+    assert pretrained[0].stat().st_mtime_ns == before
 
 
 def test_share_of_one_is_refused(tiny_kitti, tiny_config) -> None:

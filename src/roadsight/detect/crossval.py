@@ -24,6 +24,7 @@ from pathlib import Path
 from roadsight.core.atomic import atomic_write_text
 from roadsight.core.errors import ConfigError, RoadsightError
 from roadsight.detect.config import DetectConfig
+from roadsight.detect.postprocess import Postprocess
 from roadsight.formats.kitti_object import KittiObjectRoot, ObjectLabels, read_labels
 from roadsight.metrics.kitti_object_rules import DIFFICULTIES
 from roadsight.metrics.kitti_object_rules import EVALUATED_CLASSES as CLASSES
@@ -94,14 +95,18 @@ def baseline_config(config: DetectConfig) -> DetectConfig:
     return replace(config, data=replace(config.data, synthetic=None))
 
 
-def predict_root(model_path: Path, root: Path, out_dir: Path, device: str = "cpu") -> int:
-    """Write ``model_path``'s result file for every frame of ``root`` into ``out_dir``."""
+def predict_root(model_path: Path, root: Path, out_dir: Path, device: str = "cpu",
+                 postprocess: Postprocess | None = None) -> int:
+    """Write ``model_path``'s result file for every frame of ``root`` into ``out_dir``, with
+    ``postprocess`` instead of the checkpoint's own if given."""
     from roadsight.datasets.detection import DetectionFrames
     from roadsight.detect.evaluate import predict_frames
     from roadsight.detect.predictor import load_predictor
     from roadsight.formats.kitti_object import write_results
 
     predictor = load_predictor(model_path, device)
+    if postprocess is not None:
+        predictor.model.postprocess = postprocess
     w, h = predictor.input_size[1], predictor.input_size[0]
     frames = DetectionFrames(root, predictor.classes, [w, h], split="all")
     rows = predict_frames(predictor, frames)
@@ -114,7 +119,10 @@ def crossval(config: DetectConfig, roots: Sequence[str | Path], out: str | Path,
              name: str = "run", zero_shot: bool = False, device: str = "cpu",
              progress: bool = True) -> CrossValResult:
     """Train fold by fold into ``out/fold-<k>/`` (a finished fold is reused), predict each
-    held-out root into ``out/data/``, score all of it once; writes ``out/cv.json``."""
+    held-out root into ``out/data/``, score all of it once; writes ``out/cv.json``.
+
+    Every model is scored with ``config``'s post-processing (it does not change training),
+    so changing only that re-scores a finished run without training it again."""
     from roadsight.detect.pretrain import pretrained_checkpoint
     from roadsight.detect.train import train
     from roadsight.metrics.kitti_object import evaluate_frames
@@ -132,7 +140,7 @@ def crossval(config: DetectConfig, roots: Sequence[str | Path], out: str | Path,
         model = pretrained_checkpoint(config, device, progress)
         wall = time.perf_counter() - start
         for fold in folds:
-            n = predict_root(model, fold.held_out, data, device)
+            n = predict_root(model, fold.held_out, data, device, config.model.postprocess)
             runs.append({"model": str(model), "trained_on": [], "scored": str(fold.held_out),
                          "frames": n, "train_wall_s": round(wall, 1)})
     for k, fold in enumerate([] if zero_shot else folds):
@@ -147,7 +155,7 @@ def crossval(config: DetectConfig, roots: Sequence[str | Path], out: str | Path,
                   progress=progress)
             wall = round(time.perf_counter() - start, 1)
             atomic_write_text(done, json.dumps({"train_wall_s": wall}))
-        n = predict_root(last, fold.held_out, data, device)
+        n = predict_root(last, fold.held_out, data, device, config.model.postprocess)
         runs.append({"model": str(last), "trained_on": [str(r) for r in fold.train],
                      "scored": str(fold.held_out), "frames": n, "train_wall_s": wall})
     gt = pooled_ground_truth([f.held_out for f in folds])

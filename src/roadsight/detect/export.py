@@ -36,7 +36,7 @@ class ExportGraph(nn.Module):
         self.detector = detector
 
     def forward(self, images: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-        deltas, logits, anchors = self.detector.raw(images)
+        deltas, logits, anchors = self.detector.predict_raw(images)
         return deltas, logits, self.detector.decode(deltas, anchors)
 
 

@@ -84,6 +84,25 @@ class Detector(nn.Module):
         _, deltas, logits, sizes = self.maps((images - self.mean) / self.std)
         return deltas, logits, self.anchors(sizes, self.input_size)
 
+    def predict_raw(self, images: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+        """What inference decodes: :meth:`raw`, and with ``postprocess.test_time_flip`` the
+        mirrored images' predictions appended as more anchors (``(B, 2A, ...)``).
+
+        The mirrored half is put back in the image's frame *before* decoding — anchors
+        mirrored about the vertical centre line, x offsets negated — so decoding, scores,
+        NMS and the ONNX graph (which decodes inside) handle it like any other anchors.
+        """
+        deltas, logits, anchors = self.raw(images)
+        if not self.postprocess.test_time_flip:
+            return deltas, logits, anchors
+        m_deltas, m_logits, _ = self.raw(images.flip(-1))
+        width = self.input_size[1]
+        mirrored = torch.stack([width - anchors[:, 2], anchors[:, 1],
+                                width - anchors[:, 0], anchors[:, 3]], dim=1)
+        m_deltas = m_deltas * m_deltas.new_tensor([-1.0, 1.0, 1.0, 1.0])
+        return (torch.cat([deltas, m_deltas], dim=1), torch.cat([logits, m_logits], dim=1),
+                torch.cat([anchors, mirrored]))
+
     def maps(self, x: Tensor) -> tuple[dict[str, Tensor], Tensor, Tensor, list[tuple[int, int]]]:
         """Normalised input -> the maps the head reads (after the neck), its deltas, logits and
         map sizes: the one path :meth:`raw` and the temporal models' candidates share."""
@@ -100,7 +119,7 @@ class Detector(nn.Module):
     def forward(self, images: Tensor, targets: list[dict[str, Tensor]] | None = None,
                 original_sizes: list[tuple[int, int]] | None = None) -> Any:
         passed_size = tuple(images.shape[-2:])
-        deltas, logits, anchors = self.raw(images)
+        deltas, logits, anchors = self.raw(images) if self.training else self.predict_raw(images)
         if self.training:
             if targets is None:
                 raise ValueError("training mode needs targets")

@@ -5,6 +5,16 @@ Per image: class scores, score threshold, the top ``pre_nms_top_k`` (anchor, cla
 per-class NMS (``batched_nms``, IoU 0.4 like SqueezeDet) and at most ``max_detections``
 boxes, clipped to the image. SqueezeDet keeps its top 64 boxes before NMS; so do we by default.
 The same code runs after the PyTorch model and after an ONNX Runtime session.
+
+Two departures for models trained on few real frames, both off by default:
+``box_voting`` (Gidaris & Komodakis, 2015): each box NMS keeps becomes the score-weighted mean
+of the candidates of its class that overlap it by IoU >= ``box_voting``, itself included. Why:
+such a model's boxes are found but loose — out of fold on the 40 real KITTI frames nearly every
+Moderate car has a box at IoU 0.5, only a third at KITTI's 0.7, with the box edges scattered
+about the truth without bias (std 0.15 of the car's width) — and averaging the neighbours NMS
+would discard cancels part of that scatter. Written here because torchvision has no box voting.
+``test_time_flip`` (read by ``Detector.predict_raw``): the mirrored image's predictions join
+the candidates, so voting averages two views of every object.
 """
 
 from __future__ import annotations
@@ -13,7 +23,7 @@ from dataclasses import dataclass
 
 import torch
 from torch import Tensor
-from torchvision.ops import batched_nms, clip_boxes_to_image
+from torchvision.ops import batched_nms, box_iou, clip_boxes_to_image
 
 # Background models whose column 0 is a softmax background class (detect.loss): they share the
 # scores, the head's initial bias and everything downstream; only their training loss differs.
@@ -40,6 +50,8 @@ class Postprocess:
     # pedestrian, and a shared top-k of 256 then holds no pedestrian at all (the demo's model:
     # highest pedestrian probability 0.07 on val frames, next to cars at 1.0).
     top_k_per_class: bool = False
+    box_voting: float = 0.0
+    test_time_flip: bool = False
 
     def __call__(self, boxes: Tensor, scores: Tensor, image_size: tuple[int, int]
                  ) -> list[dict[str, Tensor]]:
@@ -55,7 +67,10 @@ class Postprocess:
             valid = (b[:, 2] > b[:, 0]) & (b[:, 3] > b[:, 1])
             b, s, label = b[valid], s[valid], label[valid]
             kept = batched_nms(b, s, label, self.nms_iou)[: self.max_detections]
-            out.append({"boxes": b[kept], "scores": s[kept], "labels": label[kept] + 1})
+            kept_boxes = b[kept]
+            if self.box_voting > 0:
+                kept_boxes = vote_boxes(kept_boxes, label[kept], b, s, label, self.box_voting)
+            out.append({"boxes": kept_boxes, "scores": s[kept], "labels": label[kept] + 1})
         return out
 
     def _candidates(self, flat: Tensor, num_classes: int) -> Tensor:
@@ -69,3 +84,15 @@ class Postprocess:
             mine = keep[keep % num_classes == c]
             chosen.append(mine[flat[mine].topk(min(self.pre_nms_top_k, mine.numel())).indices])
         return torch.cat(chosen)
+
+
+def vote_boxes(kept: Tensor, kept_labels: Tensor, boxes: Tensor, scores: Tensor,
+               labels: Tensor, min_iou: float) -> Tensor:
+    """Each ``kept`` box replaced by the ``scores``-weighted mean of the ``boxes`` of its label
+    that overlap it by IoU >= ``min_iou`` (the kept box is among ``boxes``, so the weights of
+    each row never all vanish)."""
+    if not len(kept):
+        return kept
+    near = (box_iou(kept, boxes) >= min_iou) & (kept_labels[:, None] == labels[None, :])
+    weights = near * scores[None, :]
+    return (weights @ boxes) / weights.sum(dim=1, keepdim=True)

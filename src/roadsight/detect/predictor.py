@@ -89,7 +89,7 @@ class TorchPredictor:
 
     @torch.no_grad()
     def infer(self, x: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-        return self.model.raw(x)
+        return self.model.predict_raw(x)
 
     @torch.no_grad()
     def postprocess(self, raw: tuple[Tensor, Tensor, Tensor], sizes: list[tuple[int, int]]

@@ -4,7 +4,10 @@ Why cached and keyed on its config: the pretraining sees only synthetic frames, 
 of a preset on any real roots (the folds of a cross-validation, a user's next camera) shares
 it; training it once is most of the compute saved. Its config is the main run's without the
 real data, copy-paste or synthetic mixing, for ``pretrain_steps`` steps, so its checkpoint
-has the main run's classes, input size and backbone, and ``--init``'s checks pass. An
+has the main run's classes, input size and backbone, and ``--init``'s checks pass. Its
+post-processing is left at the defaults: it does not change training, so a preset that only
+changes how boxes are selected keeps its cached pretraining (whoever scores the pretrained
+model, e.g. ``detect cv --zero-shot``, applies the main config's). An
 interrupted pretraining resumes exactly (core.trainer) the next time it is needed.
 """
 
@@ -18,6 +21,7 @@ from pathlib import Path
 from roadsight.core.atomic import atomic_write_text
 from roadsight.core.config import dump_config
 from roadsight.detect.config import DetectConfig
+from roadsight.detect.postprocess import Postprocess
 from roadsight.detect.synthetic_cache import cache_key, cache_root, synthetic_root
 
 
@@ -27,7 +31,8 @@ def pretrain_config(config: DetectConfig) -> DetectConfig:
     augment = replace(config.data.augment,
                       copy_paste=replace(config.data.augment.copy_paste, prob=0.0))
     data = replace(config.data, synthetic=None, mix=None, augment=augment)
-    return replace(config, data=data, loop=replace(config.loop, steps=spec.pretrain_steps))
+    return replace(config, model=replace(config.model, postprocess=Postprocess()), data=data,
+                   loop=replace(config.loop, steps=spec.pretrain_steps))
 
 
 def pretrained_checkpoint(config: DetectConfig, device: str = "cpu", progress: bool = True

@@ -30,7 +30,7 @@ def gflops(model: Detector) -> float:
     x = torch.rand(1, 3, height, width, device=next(model.parameters()).device)
     counter = FlopCounterMode(display=False)
     with counter:
-        model.raw(x)
+        model.predict_raw(x)
     return counter.get_total_flops() / 1e9
 
 
