@@ -146,7 +146,9 @@ def test_fit_picks_each_classes_threshold_from_its_score_scale(calibrated) -> No
     grid = fitted.fitted["grid"]
     assert len(grid) == len(threshold_grid("sort"))
     best_car = max(p["HOTA_car"] for p in grid)
-    assert fitted.fitted["chosen"]["Car"]["HOTA"] == best_car
+    memory = fitted.fitted["memory"]   # the second stage starts from the best grid point
+    assert memory[0]["max_age"] == 1 and memory[0]["HOTA_car"] == best_car
+    assert fitted.fitted["chosen"]["Car"]["HOTA"] == max(r["HOTA_car"] for r in memory)
     at_default = next(p for p in grid if p["min_score"] == 0.5)
     assert max(p["HOTA_pedestrian"] for p in grid) > at_default["HOTA_pedestrian"] + 10
 
@@ -160,7 +162,7 @@ def test_fit_and_run_commands(calibrated, tmp_path: Path, capsys) -> None:
     assert fitted.exit_code == 0, fitted.output
     assert "Pedestrian" in fitted.output
     written = yaml.safe_load((tmp_path / "sort.yaml").read_text())
-    assert written["classes"]["Car"] == {"min_score": 0.5}
+    assert written["classes"]["Car"]["min_score"] == 0.5
 
     run = runner.invoke(main_group, ["track", "run", "--det", str(det), "--out",
                                      str(tmp_path / "tracks"), "--tracker-config",
@@ -197,8 +199,8 @@ def test_compare_fits_each_detectors_thresholds_on_its_training_detections(
     summary = compare_trackers(root, gt, seqmap, tmp_path / "out", ("sort",),
                                fit_root=fit_root, fit_seqmap=seqmap)
     assert summary["tracker_settings"]["base"]["sort"]["Pedestrian"]["min_score"] <= 0.3
-    assert load_tracker_settings(tmp_path / "out/base/sort.yaml").classes["Car"] == {
-        "min_score": 0.5}
+    assert load_tracker_settings(tmp_path / "out/base/sort.yaml").classes["Car"][
+        "min_score"] == 0.5
     pedestrian = next(r for r in summary["rows"] if r["class"] == "pedestrian")
     default = compare_trackers(root, gt, seqmap, tmp_path / "out-default", ("sort",))
     default_pedestrian = next(r for r in default["rows"] if r["class"] == "pedestrian")
@@ -209,3 +211,37 @@ def test_compare_fits_each_detectors_thresholds_on_its_training_detections(
         compare_trackers(root, gt, seqmap, tmp_path / "out2", ("sort",),
                          fit_root=fit_root, fit_seqmap=seqmap)
     assert not (tmp_path / "out2").exists()
+
+
+def test_fit_then_fits_each_classes_memory_at_its_thresholds_and_keeps_ties_at_the_default(
+        calibrated) -> None:
+    det, gt, seqmap = calibrated
+    fitted = fit_thresholds(det, gt, seqmap, "bytetrack", grid=[
+        {"high_score": 0.5, "low_score": 0.5, "new_track_score": 0.5},
+        {"high_score": 0.3, "low_score": 0.3, "new_track_score": 0.3}], memory=(30, 0),
+        workers=2, progress=False)
+    rows = fitted.fitted["memory"]
+    assert [r["lost_buffer"] for r in rows] == [30, 0]
+    for cls in ("Car", "Pedestrian"):
+        chosen = fitted.fitted["chosen"][cls]
+        first_stage = max(p[f"HOTA_{cls.lower()}"] for p in fitted.fitted["grid"])
+        assert rows[0][f"HOTA_{cls.lower()}"] == first_stage   # the default row is stage one's
+        best = max(rows, key=lambda r: r[f"HOTA_{cls.lower()}"])
+        assert chosen["HOTA"] == best[f"HOTA_{cls.lower()}"] >= first_stage
+        assert fitted.classes[cls]["lost_buffer"] == chosen["lost_buffer"]
+        if rows[1][f"HOTA_{cls.lower()}"] <= rows[0][f"HOTA_{cls.lower()}"]:
+            assert chosen["lost_buffer"] == 30
+    # The pedestrians' threshold is below their 0.35 scores, the cars' above the false boxes.
+    assert fitted.classes["Pedestrian"]["high_score"] == 0.3
+    assert fitted.classes["Car"]["high_score"] == 0.5
+    # A memory fixed by --set is not fitted.
+    fixed = fit_thresholds(det, gt, seqmap, "sort", base={"max_age": 2}, grid=[{"min_score": 0.5}],
+                           progress=False)
+    assert "memory" not in fixed.fitted and fixed.settings == {"max_age": 2}
+
+
+def test_the_grid_reaches_0_9_for_both_trackers_and_no_birth_above_the_top() -> None:
+    assert max(p["min_score"] for p in threshold_grid("sort")) == 0.9
+    ours = threshold_grid("bytetrack")
+    assert max(p["high_score"] for p in ours) == 0.9
+    assert max(p["new_track_score"] for p in ours) == 0.9

@@ -158,9 +158,11 @@ def evaluate(det_dir: Path, gt_dir: Path, seqmap: Path, trackers: str, classes: 
                    "--split training_minus_val`). Needs --fit-seqmap.")
 @click.option("--fit-seqmap", type=click.Path(path_type=Path, dir_okay=False), default=None,
               help="The training sequences to fit on (never the --seqmap ones).")
+@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Grid points fitted at once, one process each (up to the idle cores).")
 def compare(det_root: Path, gt_dir: Path, seqmap: Path, out_dir: Path, trackers: str,
             classes: str, tracker_configs: tuple[Path, ...], fit_det_root: Path | None,
-            fit_seqmap: Path | None) -> None:
+            fit_seqmap: Path | None, workers: int) -> None:
     """Track every detector's output with every tracker: HOTA, MOTA, IDF1, IDSW mean ± std.
 
     One row per detection source (Base, each temporal variant over its seeds), tracker and
@@ -179,7 +181,8 @@ def compare(det_root: Path, gt_dir: Path, seqmap: Path, out_dir: Path, trackers:
     if (fit_det_root is None) != (fit_seqmap is None):
         raise RoadsightError("--fit-det-root and --fit-seqmap go together")
     summary = compare_trackers(det_root, gt_dir, seqmap, out_dir, names,
-                               parse_classes(classes), configured, fit_det_root, fit_seqmap)
+                               parse_classes(classes), configured, fit_det_root, fit_seqmap,
+                               workers)
     click.echo(format_rows(summary))
     atomic_write_text(out_dir / "compare.json", json.dumps(summary, indent=2) + "\n")
     click.echo(f"wrote {out_dir}/compare.json")
@@ -198,26 +201,31 @@ def compare(det_root: Path, gt_dir: Path, seqmap: Path, out_dir: Path, trackers:
               help="Classes to fit thresholds for (car, pedestrian); others keep defaults.")
 @click.option("--set", "settings", multiple=True, metavar="KEY=VALUE",
               help="A parameter held fixed for every class while fitting (repeatable).")
+@click.option("--workers", type=click.IntRange(min=1), default=1, show_default=True,
+              help="Grid points fitted at once, one process each (up to the idle cores).")
 @click.option("--out", "out_path", required=True,
               type=OutputPath(dir_okay=False, path_type=Path),
               help="Settings file (YAML) to write: the chosen thresholds per class and every "
                    "grid point's HOTA; pass it to run / eval / compare / predict "
                    "--tracker-config.")
 def fit(det_dir: Path, gt_dir: Path, seqmap: Path, tracker: str, classes: str,
-        settings: tuple[str, ...], out_path: Path) -> None:
+        settings: tuple[str, ...], workers: int, out_path: Path) -> None:
     """Choose each class's score thresholds by HOTA on training sequences (grid search).
 
     A detector's scores differ by class (a focal-loss detector scores pedestrians lower than
     cars), so one threshold for all classes starves one of them. SORT's grid is its input
-    threshold; ours' is the high-stage, low-stage and birth thresholds. Fit both trackers the
-    same way before comparing them, and score them on sequences not used here.
+    threshold; ours' is the high-stage, low-stage and birth thresholds (0.2-0.9). A second
+    stage then fits how many frames an unmatched track survives (SORT's max_age, ours'
+    lost_buffer; the published value unless another scores higher), unless --set fixes it.
+    Fit both trackers the same way before comparing them, and score them on sequences not
+    used here.
     """
     from roadsight.core.config import save_config
     from roadsight.metrics.tracking import parse_classes
     from roadsight.track.fit import fit_thresholds, format_fit
 
     fitted = fit_thresholds(det_dir, gt_dir, seqmap, tracker, parse_classes(classes),
-                            base=_overrides(settings))
+                            base=_overrides(settings), workers=workers)
     save_config(fitted, out_path)  # atomic: a half-written file never replaces a good one
     click.echo(format_fit(fitted))
     click.echo(f"wrote {out_path}")

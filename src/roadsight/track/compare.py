@@ -43,7 +43,8 @@ def compare_trackers(det_root: str | Path, gt_dir: str | Path, seqmap: str | Pat
                      classes: Sequence[str] = ("car", "pedestrian"),
                      settings: Mapping[str, TrackerSettings] | None = None,
                      fit_root: str | Path | None = None,
-                     fit_seqmap: str | Path | None = None) -> dict[str, Any]:
+                     fit_seqmap: str | Path | None = None,
+                     workers: int = 1) -> dict[str, Any]:
     """Track every detection folder with every tracker; mean ± std per variant and class.
 
     ``settings``: per tracker name, a settings file's content (e.g. thresholds that
@@ -53,7 +54,7 @@ def compare_trackers(det_root: str | Path, gt_dir: str | Path, seqmap: str | Pat
     of the training sequences, ``fit_root/<folder name>/`` — each detector has its own score
     scale (the temporal variants rescore the still detector's boxes), and both trackers get
     the same fit. The fitted files are written beside the tracks,
-    ``OUT/<folder>/<tracker>.yaml``.
+    ``OUT/<folder>/<tracker>.yaml``. ``workers``: grid points fitted at once (processes).
     """
     from roadsight.core.config import save_config
     from roadsight.metrics.tracking import evaluate_kitti_tracking
@@ -82,7 +83,8 @@ def compare_trackers(det_root: str | Path, gt_dir: str | Path, seqmap: str | Pat
                 chosen = settings.get(tracker, TrackerSettings(tracker))
                 if fit_root is not None:
                     chosen = fit_thresholds(Path(fit_root) / folder.name, gt_dir, fit_seqmap,
-                                            tracker, classes, progress=False)
+                                            tracker, classes, workers=workers,
+                                            progress=False)
                     save_config(chosen, Path(out_dir) / folder.name / f"{tracker}.yaml")
                     used.setdefault(folder.name, {})[tracker] = chosen.classes
                 track_folder(folder, out, chosen.build(), seqmap, progress=False)
