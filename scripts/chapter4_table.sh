@@ -14,7 +14,9 @@
 # 4. the same with per-class score thresholds fitted for each tracker and each detector on
 #    that detector's detections of the *training* sequences (`track compare --fit-det-root`;
 #    the val sequences stay unseen by the fit; the focal-loss detector scores pedestrians
-#    lower than cars, and every temporal variant rescales the scores its own way).
+#    lower than cars, and every temporal variant rescales the scores its own way), then
+#    each tracker's memory (SORT max_age, ours lost_buffer) at those thresholds; WORKERS
+#    (default 2) grid points at once.
 # DETECTOR.pt is a detector trained at the same input size (e.g. the demo's
 # runs/demo/detector-train/run/checkpoints/last.pt; the ConvLSTM row needs a one-tap detector:
 # with the demo's two-tap one pass --variants D,F,FD). On 2 CPU cores the default budget
@@ -50,6 +52,6 @@ for folder in "$out"/compare/detections/*/; do
 done
 "$roadsight" track compare --det-root "$out/compare/detections" --gt "$data/training" \
   --seqmap "$data/training/evaluate_tracking.seqmap.val" --out "$out/tracks-fitted" \
-  --fit-det-root "$out/fit/detections" --fit-seqmap "$fit_seqmap" \
+  --fit-det-root "$out/fit/detections" --fit-seqmap "$fit_seqmap" --workers "${WORKERS:-2}" \
   | tee "$out/tracking-fitted.txt"
 echo "tables: $out/table_4_1.txt $out/tracking.txt $out/tracking-fitted.txt"

@@ -35,6 +35,25 @@ def test_exact_boxes_give_zero_box_loss_and_wrong_ones_do_not() -> None:
     assert worse["loss_box"] > 0.1
 
 
+def test_iou_term_is_zero_on_exact_boxes_grows_with_the_error_and_enters_the_total() -> None:
+    anchors, target, matches, deltas, logits = setup()
+    loss = DetectionLoss(iou_weight=2.0)
+    assert "loss_iou" not in DetectionLoss()(deltas, logits, anchors, matches, [target], CODER)
+    exact = loss(deltas, logits, anchors, matches, [target], CODER)
+    assert exact["loss_iou"].item() == pytest.approx(0.0, abs=1e-6)
+    shifted = deltas.clone().requires_grad_(True)
+    off = loss(shifted + torch.tensor([0.5, 0.0, 0.0, 0.0]), logits, anchors, matches,
+               [target], CODER)
+    further = loss(deltas + torch.tensor([1.0, 0.0, 0.0, 0.0]), logits, anchors, matches,
+                   [target], CODER)
+    assert 0 < off["loss_iou"] < further["loss_iou"]
+    without = DetectionLoss()(shifted + torch.tensor([0.5, 0.0, 0.0, 0.0]), logits, anchors,
+                              matches, [target], CODER)
+    torch.testing.assert_close(off["loss"], without["loss"] + off["loss_iou"])
+    off["loss_iou"].backward()
+    assert shifted.grad[0, 3, 0] > 0 and shifted.grad[0, :3].abs().sum() == 0  # the positive only
+
+
 def test_hard_negative_mining_keeps_three_negatives_per_positive() -> None:
     anchors, target, matches, deltas, logits = setup()
     loss = DetectionLoss(negatives_per_positive=3, min_negatives=0)(

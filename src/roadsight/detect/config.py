@@ -189,6 +189,7 @@ def check_detect_config(config: DetectConfig) -> DetectConfig:
               ("model.postprocess.pre_nms_top_k", p.pre_nms_top_k >= 1),
               ("model.postprocess.max_detections", p.max_detections >= 1),
               ("model.postprocess.box_voting", 0 <= p.box_voting <= 1),
+              ("model.loss.iou_weight", m.loss.iou_weight >= 0),
               ("data.val_max_frames", config.data.val_max_frames >= 0),
               ("data.min_height", config.data.min_height >= 0),
               ("data.cache_mb", config.data.cache_mb >= 0)]

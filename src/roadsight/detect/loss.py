@@ -16,6 +16,11 @@ anchors. Without a background term every anchor learns to fire, so we add one, a
   rare classes' hard anchors that mining at a fixed 3:1 ratio keeps. Written here because
   torchvision ships only the sigmoid form (``torchvision.ops.sigmoid_focal_loss``), whose
   scores would not be the softmax the post-processing and the exports read.
+
+``iou_weight`` > 0 adds a term on the decoded boxes of the positives, the Distance-IoU loss
+(Zheng et al., 2020; ``torchvision.ops.distance_box_iou_loss``): smooth-L1 on the offsets
+weighs every coordinate alike, while KITTI scores a car by IoU >= 0.7, which a loss on IoU
+itself aims at directly.
 """
 
 from __future__ import annotations
@@ -27,7 +32,7 @@ import torch
 import torch.nn.functional as F
 from torch import Tensor
 from torchvision.models.detection._utils import BoxCoder
-from torchvision.ops import box_iou
+from torchvision.ops import box_iou, distance_box_iou_loss
 
 from roadsight.core.distributed import global_count
 from roadsight.detect.matcher import NEGATIVE
@@ -48,6 +53,7 @@ class DetectionLoss:
     # model.classes order. Why: on the demo's frames cars hold 86-93% of the positive anchors
     # (416 training cars, 136 pedestrians, 37 cyclists, and a car matches more anchors).
     class_weights: list[float] | None = None
+    iou_weight: float = 0.0
 
     def __call__(self, deltas: Tensor, logits: Tensor, anchors: Tensor, matches: Tensor,
                  targets: list[dict[str, Tensor]], coder: BoxCoder) -> dict[str, Tensor]:
@@ -83,6 +89,10 @@ class DetectionLoss:
         else:
             raise ValueError(f"unknown background model {self.background!r}")
         terms["loss_box"] = loss_box
+        if self.iou_weight > 0:
+            pred = coder.decode_single(deltas[positive], anchors_pos)
+            terms["loss_iou"] = self.iou_weight * (distance_box_iou_loss(
+                pred, gt_boxes[positive]) * weight).sum() / n_matched
         terms["loss"] = sum(v for k, v in terms.items() if k != "loss_box") \
             + self.box_weight * loss_box  # eq. 3.2 (+ background)
         return terms
