@@ -240,8 +240,10 @@ def test_fit_then_fits_each_classes_memory_at_its_thresholds_and_keeps_ties_at_t
     assert "memory" not in fixed.fitted and fixed.settings == {"max_age": 2}
 
 
-def test_the_grid_reaches_0_9_for_both_trackers_and_no_birth_above_the_top() -> None:
-    assert max(p["min_score"] for p in threshold_grid("sort")) == 0.9
+def test_the_grid_spans_0_1_to_0_9_for_both_trackers_and_no_birth_above_the_top() -> None:
+    sort = [p["min_score"] for p in threshold_grid("sort")]
+    assert (min(sort), max(sort)) == (0.1, 0.9)
     ours = threshold_grid("bytetrack")
+    assert min(p["low_score"] for p in ours) == 0.1
     assert max(p["high_score"] for p in ours) == 0.9
     assert max(p["new_track_score"] for p in ours) == 0.9

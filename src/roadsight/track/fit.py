@@ -15,8 +15,9 @@ Then a second, shorter stage fits how long each tracker remembers an unmatched t
 long memory lets a flickering false box rejoin an old track. The published value comes first,
 so it is kept unless another scores higher.
 
-The grid reaches 0.9: the temporal variants rescore the still detector's boxes upward, and on
-their training detections both trackers' best thresholds lay at the old grid's edge, 0.7.
+The grid spans 0.1-0.9: the temporal variants rescore the still detector's boxes upward, and
+on their training detections both trackers' best car thresholds lay at the old grid's top,
+0.7, and SORT's pedestrian one at its bottom, 0.2. (Above 0.9 both lose again.)
 """
 
 from __future__ import annotations
@@ -34,7 +35,7 @@ from roadsight.core.errors import RoadsightError
 from roadsight.metrics.tracking import KITTI_TYPE
 from roadsight.track.settings import TrackerSettings
 
-_STEPS = (0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
+_STEPS = (0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9)
 
 # Per tracker: the parameter that says how many frames an unmatched track survives, and the
 # values tried, the published one first (the reference SORT's max_age 1; ByteTrack's 30).
