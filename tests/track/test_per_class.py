@@ -218,10 +218,10 @@ def test_fit_then_fits_each_classes_memory_at_its_thresholds_and_keeps_ties_at_t
     det, gt, seqmap = calibrated
     fitted = fit_thresholds(det, gt, seqmap, "bytetrack", grid=[
         {"high_score": 0.5, "low_score": 0.5, "new_track_score": 0.5},
-        {"high_score": 0.3, "low_score": 0.3, "new_track_score": 0.3}], memory=(30, 0),
+        {"high_score": 0.3, "low_score": 0.3, "new_track_score": 0.3}], memory=(0,),
         workers=2, progress=False)
     rows = fitted.fitted["memory"]
-    assert [r["lost_buffer"] for r in rows] == [30, 0]
+    assert [r["lost_buffer"] for r in rows] == [30, 0]   # the tracker's own 30 comes first
     for cls in ("Car", "Pedestrian"):
         chosen = fitted.fitted["chosen"][cls]
         first_stage = max(p[f"HOTA_{cls.lower()}"] for p in fitted.fitted["grid"])

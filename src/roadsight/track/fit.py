@@ -78,8 +78,9 @@ def fit_thresholds(det_dir: str | Path, gt_dir: str | Path, seqmap: str | Path,
 
     ``base``: parameters kept fixed for every class (the settings file's ``settings``; a
     memory parameter named there is not fitted). ``memory``: the values tried (default:
-    ``MEMORY``'s; empty: no second stage). ``workers`` > 1 runs that many grid points at once,
-    in processes. Ties go to the earlier point. The returned settings record every point's
+    ``MEMORY``'s; empty: no second stage), the tracker's own value always among them, first.
+    ``workers`` > 1 runs that many grid points at once, in processes. Ties go to the earlier
+    point. The returned settings record every point's
     HOTA per class under ``fitted``, so the file shows why each value was chosen.
     """
     from roadsight.track.runner import build_tracker
@@ -90,8 +91,11 @@ def fit_thresholds(det_dir: str | Path, gt_dir: str | Path, seqmap: str | Path,
         raise RoadsightError("the threshold grid is empty")
     key, values = MEMORY.get(tracker, ("", ()))
     values = tuple(values if memory is None else memory)
-    if key in base:
+    if key in base or not values:
         values = ()
+    else:   # the first stage ran at the tracker's own value: it heads the second stage's list
+        default = getattr(build_tracker(tracker, **base).config, key)
+        values = (default, *[v for v in values if v != default])
     for point in grid:   # every point checked before the first (slow) pass
         build_tracker(tracker, **{**base, **point})
     for value in values:
@@ -110,7 +114,7 @@ def fit_thresholds(det_dir: str | Path, gt_dir: str | Path, seqmap: str | Path,
         "grid": [{**point, **{f"HOTA_{c}": s[c] for c in classes}}
                  for point, s in zip(grid, scores, strict=True)]}
     if values:
-        # The first (published) value's scores are the first stage's, read off its best points.
+        # The first value's scores are the first stage's, read off its best points.
         second = [TrackerSettings(tracker, {**base, key: v}, thresholds) for v in values[1:]]
         later = _run_all(job, second, workers, progress, f"fit {tracker} {key}")
         rows = [{c: chosen[KITTI_TYPE[c]]["HOTA"] for c in classes}, *later]
