@@ -142,3 +142,15 @@ def test_anchor_centres_sit_on_their_cells_receptive_field(name: str, tap: str) 
         assert float(centre_x[cell]) == pytest.approx(centre, abs=0.01), cell
     for cell, centre in found_y.items():
         assert float(centre_y[cell]) == pytest.approx(centre, abs=0.01), cell
+
+
+def test_kmeans_skips_boxes_without_area_whatever_the_seed() -> None:
+    # A third of the labels clipped to lines: seeded on one of them, k-means++ drew from NaN.
+    boxes = planted_boxes()
+    flat = np.column_stack([boxes[: len(boxes) // 2, 0], np.zeros(len(boxes) // 2)])
+    with_lines = np.vstack([boxes, flat, flat[:, ::-1]])
+    for seed in range(20):
+        found = anchors_kmeans(with_lines, 4, "iou", seed=seed)
+        assert np.isfinite(found).all() and (found > 0).all()
+    np.testing.assert_allclose(anchors_kmeans(with_lines, 4, "iou", seed=0),
+                               anchors_kmeans(boxes, 4, "iou", seed=0))

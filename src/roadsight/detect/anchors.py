@@ -36,9 +36,12 @@ def _distance(wh: np.ndarray, centroids: np.ndarray, metric: str) -> np.ndarray:
 def anchors_kmeans(wh: np.ndarray, k: int, metric: str = "iou", seed: int = 0,
                    iterations: int = 300) -> np.ndarray:
     """k-means (k-means++ seeding, Lloyd updates) of box sizes ``(N, 2)``; ``(k, 2)`` by area."""
-    wh = np.asarray(wh, dtype=np.float64)
+    wh = np.asarray(wh, dtype=np.float64).reshape(-1, 2)
+    # A box without area (a label clipped to a line at the image edge) is no anchor shape,
+    # and two of them make 1 - IoU a 0/0: k-means++ then drew from NaN probabilities.
+    wh = wh[(wh > 0).all(axis=1)]
     if len(wh) < k:
-        raise ValueError(f"k-means needs at least k={k} boxes, got {len(wh)}")
+        raise ValueError(f"k-means needs at least k={k} boxes with an area, got {len(wh)}")
     rng = np.random.default_rng(seed)
     centroids = wh[[rng.integers(len(wh))]]
     while len(centroids) < k:
