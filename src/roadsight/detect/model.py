@@ -91,6 +91,7 @@ class Detector(nn.Module):
         The mirrored half is put back in the image's frame *before* decoding — anchors
         mirrored about the vertical centre line, x offsets negated — so decoding, scores,
         NMS and the ONNX graph (which decodes inside) handle it like any other anchors.
+        Training reads :meth:`raw` only, and so do the temporal models' candidates (``maps``).
         """
         deltas, logits, anchors = self.raw(images)
         if not self.postprocess.test_time_flip:
