@@ -14,14 +14,20 @@
 # shared/data/kitti_object --data shared/data/kitti_object_val --out OUT`: each root held out
 # once, the fold trained on the other's 20 frames predicts it, both roots' out-of-fold result
 # files scored in ONE KITTI evaluation; objects per cell Car 31/62/72), one thread per run with
-# two runs sharing the 2 cores, AP|R40 Car Easy / Moderate / Hard:
-#   this preset                           22.18 / 20.71 / 18.53  (15 TP, 16 FP at Moderate)
-#   without copy-paste                    15.66 / 15.44 / 13.24  (data.augment.copy_paste.prob=0)
-#   pretrained, fine-tuned on real only   10.59 / 14.42 / 13.36  (data.synthetic.share=0)
-#   real frames only, from scratch        13.10 / 12.31 / 10.24  (data.synthetic=null)
-#   its synthetic pretraining, zero-shot   0.02 /  0.09 /  0.06  (--zero-shot)
-# Pedestrian (10 Moderate objects) and Cyclist (2) stay ~0. Time: rendering 0.4 min, the
-# pretraining 14.2 min (cached for later runs), each fine-tuning 6.6-7.2 min.
+# two runs sharing the 2 cores, seed 0, AP|R40 Car Easy / Moderate / Hard, each row's fold
+# checkpoints scored with NMS only and with this file's test-time flip + box voting 0.5:
+#                                          NMS only               + flip + voting
+#   this preset                           22.18 / 20.71 / 18.53   27.12 / 28.49 / 24.96
+#   without copy-paste                    15.66 / 15.44 / 13.24   17.33 / 20.30 / 18.00
+#   pretrained, fine-tuned on real only   10.59 / 14.42 / 13.36   14.13 / 18.88 / 17.13
+#   real frames only, from scratch        13.10 / 12.31 / 10.24   11.27 / 13.26 / 11.66
+#   its synthetic pretraining, zero-shot   0.02 /  0.09 /  0.06    0.01 /  0.12 /  0.10
+# Flip + voting helps because the error is localisation, not recall: out of fold nearly every
+# Moderate car has a box at IoU 0.5, only about a third at the 0.7 that Car is scored at.
+# Seeds matter more than any of that: Car Moderate with flip + voting was 28.49 / 19.33 / 9.39
+# for seeds 0 / 1 / 2 (each with its own pretraining and k-means anchors). Pedestrian (10
+# Moderate objects) and Cyclist (2) stay ~0. Time: rendering 0.4 min, the pretraining
+# 14.2 min (cached for later runs), each fine-tuning 6.6-7.2 min.
 # The older, smaller runs (416x128, 200 + 60 steps) reached Car Moderate 0.03 and less.
 model:
   backbone: {name: squeezenet_v1, taps: [fire11, fire5], weights: null, batch_norm: true}
@@ -33,7 +39,8 @@ model:
   matcher: {positive_iou: 0.5, negative_iou: 0.4, best_k: 4}
   loss: {background: focal, class_weights: [1.0, 1.7, 3.3]}
   coder_weights: [10.0, 10.0, 5.0, 5.0]
-  postprocess: {pre_nms_top_k: 256, max_detections: 100, top_k_per_class: true}
+  postprocess: {pre_nms_top_k: 256, max_detections: 100, top_k_per_class: true,
+                box_voting: 0.5, test_time_flip: true}
 data:
   synthetic: {frames: 300, seed: 0, randomize: 3, width: 624, height: 188, share: 0.5,
               pretrain_steps: 600}
