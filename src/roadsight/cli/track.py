@@ -214,7 +214,7 @@ def fit(det_dir: Path, gt_dir: Path, seqmap: Path, tracker: str, classes: str,
 
     A detector's scores differ by class (a focal-loss detector scores pedestrians lower than
     cars), so one threshold for all classes starves one of them. SORT's grid is its input
-    threshold; ours' is the high-stage, low-stage and birth thresholds (0.2-0.9). A second
+    threshold; ours' is the high-stage, low-stage and birth thresholds (0.1-0.9). A second
     stage then fits how many frames an unmatched track survives (SORT's max_age, ours'
     lost_buffer; the published value unless another scores higher), unless --set fixes it.
     Fit both trackers the same way before comparing them, and score them on sequences not

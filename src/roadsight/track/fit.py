@@ -96,6 +96,7 @@ def fit_thresholds(det_dir: str | Path, gt_dir: str | Path, seqmap: str | Path,
     else:   # the first stage ran at the tracker's own value: it heads the second stage's list
         default = getattr(build_tracker(tracker, **base).config, key)
         values = (default, *[v for v in values if v != default])
+    _check_paths(det_dir, gt_dir, seqmap)
     for point in grid:   # every point checked before the first (slow) pass
         build_tracker(tracker, **{**base, **point})
     for value in values:
@@ -126,6 +127,17 @@ def fit_thresholds(det_dir: str | Path, gt_dir: str | Path, seqmap: str | Path,
         fitted["memory"] = [{key: v, **{f"HOTA_{c}": r[c] for c in classes}}
                             for v, r in zip(values, rows, strict=True)]
     return TrackerSettings(tracker=tracker, settings=base, classes=thresholds, fitted=fitted)
+
+
+def _check_paths(det_dir: str | Path, gt_dir: str | Path, seqmap: str | Path) -> None:
+    """A missing input is one error line before the progress bar starts (inside a grid point
+    it would surface after the bar had drawn itself, and only once a worker ran)."""
+    if not Path(det_dir).is_dir():
+        raise RoadsightError(f"{det_dir}: no such folder (expected detection files SSSS.txt)")
+    if not Path(gt_dir).is_dir():
+        raise RoadsightError(f"--gt: no such folder: {gt_dir}")
+    if not Path(seqmap).is_file():
+        raise RoadsightError(f"--seqmap: no such file: {seqmap}")
 
 
 def _score(det_dir: str | Path, gt_dir: str | Path, seqmap: str | Path,
