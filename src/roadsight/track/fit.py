@@ -131,13 +131,15 @@ def fit_thresholds(det_dir: str | Path, gt_dir: str | Path, seqmap: str | Path,
 
 def _check_paths(det_dir: str | Path, gt_dir: str | Path, seqmap: str | Path) -> None:
     """A missing input is one error line before the progress bar starts (inside a grid point
-    it would surface after the bar had drawn itself, and only once a worker ran)."""
-    if not Path(det_dir).is_dir():
-        raise RoadsightError(f"{det_dir}: no such folder (expected detection files SSSS.txt)")
+    it would surface after the bar had drawn itself, and only once a worker ran): the same
+    checks and messages as ``track_folder`` and ``read_seqmap``, run once up front."""
+    from roadsight.formats.kitti_tracking import read_seqmap
+    from roadsight.track.runner import require_detection_folder
+
+    require_detection_folder(det_dir)
     if not Path(gt_dir).is_dir():
         raise RoadsightError(f"--gt: no such folder: {gt_dir}")
-    if not Path(seqmap).is_file():
-        raise RoadsightError(f"--seqmap: no such file: {seqmap}")
+    read_seqmap(seqmap)
 
 
 def _score(det_dir: str | Path, gt_dir: str | Path, seqmap: str | Path,

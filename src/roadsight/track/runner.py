@@ -81,6 +81,14 @@ def track_sequence(tracker: OnlineTracker, detections: TrackingLabels,
     return TrackingLabels.concat(rows) if rows else TrackingLabels.empty(with_score=True)
 
 
+def require_detection_folder(det_dir: str | Path) -> Path:
+    """``det_dir`` as a Path, or the one-line error every tracking command gives without it."""
+    det_dir = Path(det_dir)
+    if not det_dir.is_dir():
+        raise RoadsightError(f"{det_dir}: no such folder (expected detection files SSSS.txt)")
+    return det_dir
+
+
 def track_folder(det_dir: str | Path, out_dir: str | Path, tracker: OnlineTracker,
                  seqmap: str | Path | None = None, progress: bool = True) -> list[str]:
     """Track every ``SSSS.txt`` of ``det_dir`` (or the seqmap's sequences) into ``out_dir``.
@@ -88,9 +96,7 @@ def track_folder(det_dir: str | Path, out_dir: str | Path, tracker: OnlineTracke
     With a seqmap, frame numbers are checked against its lengths and every listed sequence
     gets a result file (empty when nothing was tracked), as TrackEval requires.
     """
-    det_dir, out_dir = Path(det_dir), Path(out_dir)
-    if not det_dir.is_dir():
-        raise RoadsightError(f"{det_dir}: no such folder (expected detection files SSSS.txt)")
+    det_dir, out_dir = require_detection_folder(det_dir), Path(out_dir)
     if out_dir.resolve() == det_dir.resolve():
         raise RoadsightError(f"{out_dir}: the output folder is the detection folder; the tracks "
                              "would overwrite the detections")
