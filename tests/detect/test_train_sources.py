@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import shutil
 
+import numpy as np
 import pytest
 
 from roadsight.core.checkpoint import load_checkpoint
@@ -67,3 +68,35 @@ def test_share_of_one_is_refused(tiny_kitti, tiny_config) -> None:
                              ["data.synthetic={share: 1.0}"])
     with pytest.raises(ConfigError, match="share"):
         training_roots(config, [tiny_kitti])
+
+
+def test_anchors_from_data_are_the_real_roots_kmeans_and_the_pretraining_learns_them(
+        tiny_kitti, tiny_config, tmp_path, monkeypatch) -> None:
+    from roadsight.datasets.detection import DetectionFrames
+    from roadsight.detect.train import kmeans_anchors
+
+    monkeypatch.setenv("ROADSIGHT_CACHE", str(tmp_path / "cache"))
+    synthetic = ("data.synthetic={frames: 8, seed: 1, randomize: 1, width: 192, height: 96, "
+                 "share: 0.5, pretrain_steps: 1, anchors_from: %s}")
+    model = tiny_config(anchors="null", anchors_k=2)
+    base = dataclasses.replace(DetectConfig(), model=model)
+    real = DetectionFrames(tiny_kitti, model.classes, model.input_size, split="train")
+    _, expected = kmeans_anchors(real, 2, seed=0)
+    anchors = {}
+    for source in ("all", "data"):
+        config = apply_overrides(base, [*TINY_RUN, synthetic % source])
+        _, used = train(config, [tiny_kitti], tmp_path / source, progress=False)
+        anchors[source] = used.model.anchors
+    assert np.allclose(anchors["data"], expected, atol=0.01)
+    assert not np.allclose(anchors["all"], anchors["data"], atol=0.5)  # the synthetic ones
+    # Each pretraining was trained with its run's anchors (two cache entries, one per set).
+    pretrained = sorted((tmp_path / "cache").glob("pretrain-*/checkpoints/last.pt"))
+    saved = [load_checkpoint(p)["config"]["model"]["anchors"] for p in pretrained]
+    assert sorted(map(str, saved)) == sorted(map(str, anchors.values()))
+
+
+def test_unknown_anchors_from_is_refused(tiny_config) -> None:
+    from roadsight.core.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=r"anchors_from: 'real' is not one of \['all', 'data'\]"):
+        apply_overrides(DetectConfig(), ["data.synthetic={anchors_from: real}"])

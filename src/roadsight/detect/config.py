@@ -73,7 +73,13 @@ class SyntheticData:
     root's share of every batch, the rest goes to the ``--data`` roots. ``pretrain_steps`` > 0
     first trains the same model on these frames alone for that many steps (cached too, keyed
     on its whole config, so runs on other real roots share it) and starts from it, as
-    ``--init`` would (``detect.pretrain``).
+    ``--init`` would (``detect.pretrain``). ``anchors_from`` (with ``model.anchors: null``):
+    ``all`` runs k-means on the labels of every root the (pre)training draws from, so a
+    pretraining's anchors are the synthetic world's; ``data`` runs it on the ``--data`` roots'
+    labels alone, before the pretraining, which then learns those anchors. Why ``data``: the
+    anchors should describe the camera the model is for, and the synthetic world's boxes are
+    larger than real KITTI's (median height 31 vs 20 px at 512x160; k-means anchors of one real
+    root cover the other's boxes at mean best IoU 0.70, the synthetic ones at 0.61-0.64).
     """
 
     frames: int = 300
@@ -84,6 +90,7 @@ class SyntheticData:
     height: int = 188
     share: float = 0.5
     pretrain_steps: int = 0
+    anchors_from: Literal["all", "data"] = "all"
 
 
 @dataclass

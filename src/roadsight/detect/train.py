@@ -69,6 +69,13 @@ def kmeans_anchors(frames: DetectionFrames | Sequence[DetectionFrames], k: int,
     return sizes, anchors_kmeans(sizes, k, distance, seed)
 
 
+def with_kmeans_anchors(config: DetectConfig, frames: Sequence[DetectionFrames]
+                        ) -> DetectConfig:
+    """``config`` with ``model.anchors`` set to k-means shapes of ``frames``' labels."""
+    _, shapes = kmeans_anchors(list(frames), config.model.anchors_k, seed=config.seed)
+    return replace(config, model=replace(config.model, anchors=np.round(shapes, 2).tolist()))
+
+
 def lr_lambda(config: DetectConfig):
     """Multiplier of the base lr at a step: warm-up, then ``lr_gamma`` every ``lr_step`` or
     a cosine down to 0 at ``loop.steps``."""
@@ -140,14 +147,16 @@ def train(config: DetectConfig, data: str | Path | Sequence[str | Path], run_dir
     val_frames = _frames(config, data[0], config.data.val_split)
     state = None
     spec = config.data.synthetic
+    if (spec is not None and spec.anchors_from == "data" and config.model.anchors is None
+            and init is None):
+        # Before the pretraining, whose config (and cache key) then holds these anchors.
+        config = with_kmeans_anchors(config, train_frames[len(roots) - len(data):])
     if spec is not None and spec.pretrain_steps > 0 and init is None and not resume:
         init = pretrained_checkpoint(config, device, progress)
     if init is not None and not resume:
         config, state = init_weights(config, init)
     if config.model.anchors is None:
-        _, shapes = kmeans_anchors(train_frames, config.model.anchors_k, seed=config.seed)
-        config = replace(config, model=replace(config.model, anchors=np.round(shapes, 2)
-                                               .tolist()))
+        config = with_kmeans_anchors(config, train_frames)
     model = build_detector(config.model)
     if state is not None:
         model.load_state_dict(state)
