@@ -106,6 +106,30 @@ def test_pooled_out_of_fold_results_are_scored_once(tmp_path, two_roots, tiny_co
     assert f"Car AP\\|R40 E / M / H ({easy} / {cars} / {cars} objects)" in table
 
 
+def test_zero_shot_scores_each_root_with_the_pretraining_its_fold_starts_from(
+        tmp_path, two_roots, tiny_config, monkeypatch) -> None:
+    from roadsight.core.checkpoint import load_checkpoint
+    from roadsight.datasets.detection import DetectionFrames
+    from roadsight.detect.train import kmeans_anchors
+
+    monkeypatch.setenv("ROADSIGHT_CACHE", str(tmp_path / "cache"))
+    model = tiny_config(anchors="null", anchors_k=2)
+    config = apply_overrides(dataclasses.replace(DetectConfig(), model=model), [
+        *TINY_RUN, "data.synthetic={frames: 8, seed: 1, randomize: 1, width: 192, height: 96, "
+                   "share: 0.5, pretrain_steps: 1, anchors_from: data}"])
+    cv = crossval(config, two_roots, tmp_path / "zs", zero_shot=True, progress=False)
+    assert [f["trained_on"] for f in cv.folds] == [[], []]
+    assert sorted(p.stem for p in (tmp_path / "zs" / "data").glob("*.txt")) == [
+        "000000", "000001", "000002", "000010", "000011"]
+    # Root a is scored by the pretraining on b's anchors and b by the one on a's: two models.
+    models = [f["model"] for f in cv.folds]
+    assert models[0] != models[1]
+    for fold, other in zip(cv.folds, reversed(two_roots), strict=True):
+        frames = DetectionFrames(other, model.classes, model.input_size, split="train")
+        anchors = load_checkpoint(fold["model"])["config"]["model"]["anchors"]
+        assert np.allclose(anchors, kmeans_anchors(frames, 2, seed=0)[1], atol=0.01)
+
+
 def _labels_scored_as_detections(gt):
     """The devkit's evaluation of the labels against themselves (its n_gt is the count)."""
     labels = [lab for _, lab in gt]

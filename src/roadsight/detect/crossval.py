@@ -124,7 +124,7 @@ def crossval(config: DetectConfig, roots: Sequence[str | Path], out: str | Path,
     Every model is scored with ``config``'s post-processing (it does not change training),
     so changing only that re-scores a finished run without training it again."""
     from roadsight.detect.pretrain import pretrained_checkpoint
-    from roadsight.detect.train import train
+    from roadsight.detect.train import anchors_for_pretraining, train
     from roadsight.metrics.kitti_object import evaluate_frames
 
     folds = fold_plan(roots)
@@ -136,10 +136,13 @@ def crossval(config: DetectConfig, roots: Sequence[str | Path], out: str | Path,
         if config.data.synthetic is None or config.data.synthetic.pretrain_steps <= 0:
             raise ConfigError("--zero-shot scores the preset's synthetic pretraining, but it "
                               "has none (data.synthetic.pretrain_steps)")
-        start = time.perf_counter()
-        model = pretrained_checkpoint(config, device, progress)
-        wall = time.perf_counter() - start
         for fold in folds:
+            start = time.perf_counter()
+            # The same pretraining as the fold's own (anchors from its training roots' labels
+            # with ``anchors_from: data``; otherwise one pretraining serves every fold).
+            model = pretrained_checkpoint(anchors_for_pretraining(config, fold.train), device,
+                                          progress)
+            wall = time.perf_counter() - start
             n = predict_root(model, fold.held_out, data, device, config.model.postprocess)
             runs.append({"model": str(model), "trained_on": [], "scored": str(fold.held_out),
                          "frames": n, "train_wall_s": round(wall, 1)})

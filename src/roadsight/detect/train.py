@@ -76,6 +76,17 @@ def with_kmeans_anchors(config: DetectConfig, frames: Sequence[DetectionFrames]
     return replace(config, model=replace(config.model, anchors=np.round(shapes, 2).tolist()))
 
 
+def anchors_for_pretraining(config: DetectConfig, data: Sequence[Path]) -> DetectConfig:
+    """``config`` with the anchors its synthetic pretraining is to learn set, where they come
+    from the ``--data`` roots (``data.synthetic.anchors_from: data``); else unchanged. Called
+    before the pretraining, whose config (and cache key) then holds them."""
+    spec = config.data.synthetic
+    if spec is None or spec.anchors_from != "data" or config.model.anchors is not None:
+        return config
+    return with_kmeans_anchors(config, [_frames(config, root, config.data.train_split)
+                                        for root in data])
+
+
 def lr_lambda(config: DetectConfig):
     """Multiplier of the base lr at a step: warm-up, then ``lr_gamma`` every ``lr_step`` or
     a cosine down to 0 at ``loop.steps``."""
@@ -147,10 +158,8 @@ def train(config: DetectConfig, data: str | Path | Sequence[str | Path], run_dir
     val_frames = _frames(config, data[0], config.data.val_split)
     state = None
     spec = config.data.synthetic
-    if (spec is not None and spec.anchors_from == "data" and config.model.anchors is None
-            and init is None):
-        # Before the pretraining, whose config (and cache key) then holds these anchors.
-        config = with_kmeans_anchors(config, train_frames[len(roots) - len(data):])
+    if init is None:
+        config = anchors_for_pretraining(config, data)
     if spec is not None and spec.pretrain_steps > 0 and init is None and not resume:
         init = pretrained_checkpoint(config, device, progress)
     if init is not None and not resume:
