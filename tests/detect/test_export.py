@@ -11,14 +11,16 @@ from roadsight.detect.model import build_detector
 from roadsight.detect.predictor import OnnxPredictor, TorchPredictor, to_input
 
 
-@pytest.mark.parametrize("test_time", [False, True], ids=["plain", "flip-and-voting"])
+@pytest.mark.parametrize("test_time", ["plain", "flip-and-voting", "scales-flip-and-voting"])
 def test_onnx_export_matches_pytorch(tmp_path, tiny_config, test_time) -> None:
     from roadsight.detect.export import export_onnx
 
     torch.manual_seed(0)
     config = tiny_config(**{"postprocess.score_threshold": 0.0,
-                            "postprocess.test_time_flip": test_time,
-                            "postprocess.box_voting": 0.5 if test_time else 0.0})
+                            "postprocess.test_time_flip": test_time != "plain",
+                            "postprocess.box_voting": 0.0 if test_time == "plain" else 0.5,
+                            "postprocess.test_time_scales":
+                                "[1.0,0.75,1.25]" if test_time.startswith("scales") else "[1.0]"})
     model = build_detector(config).eval()
     for module in model.modules():  # non-trivial BatchNorm statistics, as after training
         if isinstance(module, torch.nn.BatchNorm2d):

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import pytest
 import torch
 
 import roadsight
@@ -130,3 +131,46 @@ def test_test_time_flip_adds_the_mirrored_images_boxes_in_the_images_own_frame(t
     on_mirror = model.decode(m_deltas, anchors)[0]  # boxes in the mirrored image's pixels
     x1, y1, x2, y2 = on_mirror.unbind(1)
     torch.testing.assert_close(decoded[n:], torch.stack([96 - x2, y1, 96 - x1, y2], 1))
+
+
+def test_test_time_scales_add_each_resized_views_boxes_mapped_back_to_the_input_frame(
+        tiny_config) -> None:
+    import torch.nn.functional as F
+
+    torch.manual_seed(0)
+    model = build_detector(tiny_config()).eval()
+    torch.nn.init.normal_(model.head.convs[0].weight, std=0.1)  # offsets that are not ~0
+    image = torch.rand(1, 3, 48, 96)
+    small = F.interpolate(image, size=(36, 72), mode="bilinear", align_corners=False)
+    with torch.no_grad():
+        deltas, logits, anchors = model.raw(image)
+        s_deltas, s_logits, s_anchors = model.raw(small, (36, 72))  # a view in its own pixels
+        model.postprocess.test_time_scales = [1.0, 0.75]
+        both_deltas, both_logits, both_anchors = model.predict_raw(image)
+        model.postprocess.test_time_flip = True
+        four = model.predict_raw(image)
+    n, m = anchors.shape[0], s_anchors.shape[0]
+    assert 0 < m < n and both_anchors.shape == (n + m, 4)
+    torch.testing.assert_close(both_logits, torch.cat([logits, s_logits], dim=1))
+    decoded = model.decode(both_deltas, both_anchors)[0]
+    torch.testing.assert_close(decoded[:n], model.decode(deltas, anchors)[0])
+    on_view = model.decode(s_deltas, s_anchors)[0]  # boxes in the 72x36 view's pixels
+    torch.testing.assert_close(decoded[n:], on_view * torch.tensor([96 / 72, 48 / 36] * 2))
+    # With the flip, every scale is seen plain then mirrored: 2n + 2m anchors, in that order.
+    assert four[2].shape == (2 * n + 2 * m, 4)
+    torch.testing.assert_close(four[2][2 * n:2 * n + m], both_anchors[n:])
+
+
+def test_test_time_scales_are_checked_against_the_input_size(tiny_config) -> None:
+    import dataclasses
+
+    from roadsight.core.config import apply_overrides
+    from roadsight.core.errors import ConfigError
+    from roadsight.detect.config import DetectConfig, check_detect_config
+
+    base = dataclasses.replace(DetectConfig(), model=tiny_config())  # 96x48
+    check_detect_config(apply_overrides(base, ["model.postprocess.test_time_scales=[0.7,1.5]"]))
+    for bad in ("[]", "[0.6]", "[1.0,-1.0]"):  # 0.6 x 48 px < 32 px
+        with pytest.raises(ConfigError, match=r"model\.postprocess\.test_time_scales"):
+            check_detect_config(apply_overrides(
+                base, [f"model.postprocess.test_time_scales={bad}"]))

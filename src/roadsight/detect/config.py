@@ -196,6 +196,8 @@ def check_detect_config(config: DetectConfig) -> DetectConfig:
               ("model.postprocess.pre_nms_top_k", p.pre_nms_top_k >= 1),
               ("model.postprocess.max_detections", p.max_detections >= 1),
               ("model.postprocess.box_voting", 0 <= p.box_voting <= 1),
+              ("model.postprocess.test_time_scales", bool(p.test_time_scales) and all(
+                  round(s * d) >= 32 for s in p.test_time_scales for d in m.input_size)),
               ("model.loss.iou_weight", m.loss.iou_weight >= 0),
               ("data.val_max_frames", config.data.val_max_frames >= 0),
               ("data.min_height", config.data.min_height >= 0),

@@ -75,34 +75,60 @@ class Detector(nn.Module):
         self.register_buffer("std", torch.tensor(IMAGENET_STD).view(1, 3, 1, 1),
                              persistent=False)
 
-    def raw(self, images: Tensor) -> tuple[Tensor, Tensor, Tensor]:
+    def raw(self, images: Tensor, size: tuple[int, int] | None = None
+            ) -> tuple[Tensor, Tensor, Tensor]:
         """Network part: ``(B, 3, H, W)`` -> deltas ``(B, A, 4)``, logits ``(B, A, 1+C)``,
-        anchors ``(A, 4)``, all at ``input_size``."""
-        if tuple(images.shape[-2:]) != self.input_size:
-            images = F.interpolate(images, size=self.input_size, mode="bilinear",
-                                   align_corners=False, antialias=True)
+        anchors ``(A, 4)``, all at ``size`` (default ``input_size``)."""
+        size = self.input_size if size is None else tuple(size)
+        if tuple(images.shape[-2:]) != size:
+            images = F.interpolate(images, size=size, mode="bilinear", align_corners=False,
+                                   antialias=True)
         _, deltas, logits, sizes = self.maps((images - self.mean) / self.std)
-        return deltas, logits, self.anchors(sizes, self.input_size)
+        return deltas, logits, self.anchors(sizes, size)
 
     def predict_raw(self, images: Tensor) -> tuple[Tensor, Tensor, Tensor]:
-        """What inference decodes: :meth:`raw`, and with ``postprocess.test_time_flip`` the
-        mirrored images' predictions appended as more anchors (``(B, 2A, ...)``).
+        """What inference decodes: :meth:`raw`, and with ``postprocess.test_time_scales`` /
+        ``test_time_flip`` the predictions of every resized and mirrored view appended as more
+        anchors (``(B, views·A, ...)``, scale by scale, each scale plain then mirrored).
 
-        The mirrored half is put back in the image's frame *before* decoding — anchors
-        mirrored about the vertical centre line, x offsets negated — so decoding, scores,
-        NMS and the ONNX graph (which decodes inside) handle it like any other anchors.
-        Training reads :meth:`raw` only, and so do the temporal models' candidates (``maps``).
+        Each view is put back in the ``input_size`` frame *before* decoding — anchors scaled
+        by ``input_size / view size`` (and mirrored about the vertical centre line, x offsets
+        negated): the offsets are relative to the anchor, so an anchor mapped by a scaling
+        decodes to the box mapped the same way. Decoding, scores, NMS and the ONNX graph (which
+        decodes inside) then handle them like any other anchors. Training reads :meth:`raw`
+        only, and so do the temporal models' candidates (``maps``).
         """
-        deltas, logits, anchors = self.raw(images)
-        if not self.postprocess.test_time_flip:
-            return deltas, logits, anchors
-        m_deltas, m_logits, _ = self.raw(images.flip(-1))
-        width = self.input_size[1]
-        mirrored = torch.stack([width - anchors[:, 2], anchors[:, 1],
-                                width - anchors[:, 0], anchors[:, 3]], dim=1)
-        m_deltas = m_deltas * m_deltas.new_tensor([-1.0, 1.0, 1.0, 1.0])
-        return (torch.cat([deltas, m_deltas], dim=1), torch.cat([logits, m_logits], dim=1),
-                torch.cat([anchors, mirrored]))
+        post = self.postprocess
+        height, width = self.input_size
+        views = []
+        for scale in post.test_time_scales:
+            size = (round(height * scale), round(width * scale))
+            views.append(self._view(images, size, mirror=False))
+            if post.test_time_flip:
+                views.append(self._view(images, size, mirror=True))
+        if len(views) == 1:
+            return views[0]
+        deltas, logits, anchors = zip(*views, strict=True)
+        return torch.cat(deltas, dim=1), torch.cat(logits, dim=1), torch.cat(anchors)
+
+    def _view(self, images: Tensor, size: tuple[int, int], mirror: bool
+              ) -> tuple[Tensor, Tensor, Tensor]:
+        """:meth:`raw` of ``images`` resized to ``size`` (and mirrored), anchors and offsets
+        mapped back to the ``input_size`` frame of ``images``."""
+        if tuple(images.shape[-2:]) != size:
+            # Without antialiasing, unlike the input resize: ONNX (opset 17) has no
+            # antialiased resize, and the views are within 0.8-1.25x, where it barely matters.
+            images = F.interpolate(images, size=size, mode="bilinear", align_corners=False)
+        deltas, logits, anchors = self.raw(images.flip(-1) if mirror else images, size)
+        if mirror:
+            w = size[1]
+            anchors = torch.stack([w - anchors[:, 2], anchors[:, 1],
+                                   w - anchors[:, 0], anchors[:, 3]], dim=1)
+            deltas = deltas * deltas.new_tensor([-1.0, 1.0, 1.0, 1.0])
+        if size != self.input_size:
+            sy, sx = self.input_size[0] / size[0], self.input_size[1] / size[1]
+            anchors = anchors * anchors.new_tensor([sx, sy, sx, sy])
+        return deltas, logits, anchors
 
     def maps(self, x: Tensor) -> tuple[dict[str, Tensor], Tensor, Tensor, list[tuple[int, int]]]:
         """Normalised input -> the maps the head reads (after the neck), its deltas, logits and

@@ -14,12 +14,16 @@ Moderate car has a box at IoU 0.5, only a third at KITTI's 0.7, with the box edg
 about the truth without bias (std 0.15 of the car's width) — and averaging the neighbours NMS
 would discard cancels part of that scatter. Written here because torchvision has no box voting.
 ``test_time_flip`` (read by ``Detector.predict_raw``): the mirrored image's predictions join
-the candidates, so voting averages two views of every object.
+the candidates, so voting averages two views of every object. ``test_time_scales`` (also read
+there): the image is also seen resized by each factor (e.g. ``[0.8125, 0.90625, 1, 1.125,
+1.25]``; 1 is the image as is), every view's predictions join the candidates, and voting
+averages more independent estimates of every box (Ultralytics' ``augment=True`` and
+MMDetection's TTA do the same with merged views). Each view costs a pass of the network.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import torch
 from torch import Tensor
@@ -52,6 +56,7 @@ class Postprocess:
     top_k_per_class: bool = False
     box_voting: float = 0.0
     test_time_flip: bool = False
+    test_time_scales: list[float] = field(default_factory=lambda: [1.0])
 
     def __call__(self, boxes: Tensor, scores: Tensor, image_size: tuple[int, int]
                  ) -> list[dict[str, Tensor]]:
