@@ -40,7 +40,8 @@ model:
   loss: {background: focal, class_weights: [1.0, 1.7, 3.3]}
   coder_weights: [10.0, 10.0, 5.0, 5.0]
   postprocess: {pre_nms_top_k: 256, max_detections: 100, top_k_per_class: true,
-                box_voting: 0.5, test_time_flip: true}
+                box_voting: 0.5, test_time_flip: true,
+                test_time_scales: [0.8125, 0.90625, 1.0, 1.125, 1.25]}
 data:
   synthetic: {frames: 300, seed: 0, randomize: 3, width: 624, height: 188, share: 0.5,
               pretrain_steps: 600}
