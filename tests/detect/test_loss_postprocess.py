@@ -7,7 +7,6 @@ import math
 import pytest
 import torch
 from torchvision.models.detection._utils import BoxCoder
-from torchvision.ops import box_iou
 
 from roadsight.detect.loss import DetectionLoss
 from roadsight.detect.matcher import IGNORED, NEGATIVE
@@ -122,35 +121,6 @@ def test_focal_background_sums_every_non_ignored_anchor_scaled_by_its_error() ->
     plain = DetectionLoss(background="focal", focal_gamma=0.0)(
         deltas, torch.zeros_like(logits), anchors, matches, [target], CODER)
     assert plain["loss_bg"].item() == pytest.approx(29 * math.log(3), rel=1e-5)
-
-
-def test_quality_focal_pulls_a_positive_towards_the_iou_of_its_box() -> None:
-    anchors, target, matches, deltas, logits = setup()  # the positive's box is exact: IoU 1
-    quality = DetectionLoss(background="focal", quality_focal=True)
-    plain = DetectionLoss(background="focal")
-    exact_q = quality(deltas, logits, anchors, matches, [target], CODER)
-    exact_p = plain(deltas, logits, anchors, matches, [target], CODER)
-    # At IoU 1 the target is the plain one-hot: the same loss.
-    torch.testing.assert_close(exact_q["loss_cls"], exact_p["loss_cls"])
-    torch.testing.assert_close(exact_q["loss_bg"], exact_p["loss_bg"])
-    # A box of IoU q with the class scored q (background 1 - q) costs nothing to change in
-    # the class term (the scale |q - p| is 0), while the plain focal loss still pushes it to 1.
-    loose = deltas.clone()
-    loose[0, 3] += torch.tensor([0.0, 0.0, 0.3, 0.0])  # wider box, same centre
-    box = CODER.decode_single(loose[0, 3:4], anchors[3:4])
-    q = box_iou(box, target["boxes"]).item()
-    assert 0.5 < q < 0.9
-    scored = torch.zeros_like(logits)
-    scored[0, 3] = torch.tensor([math.log(1 - q), -30.0, math.log(q)])  # p = (1 - q, 0, q)
-    assert quality(loose, scored, anchors, matches, [target], CODER)["loss_cls"].item() \
-        == pytest.approx(0.0, abs=1e-6)
-    assert plain(loose, scored, anchors, matches, [target], CODER)["loss_cls"].item() > 0.01
-    # Scored too confidently, the quality loss pushes the class probability down to q.
-    sure = scored.clone().requires_grad_(True)
-    with torch.no_grad():
-        sure[0, 3] = torch.tensor([-30.0, -30.0, 0.0])
-    quality(loose, sure, anchors, matches, [target], CODER)["loss_cls"].backward()
-    assert sure.grad[0, 3, 2] > 0  # gradient descent lowers the class logit
 
 
 def test_class_scores_ssd_and_squeezedet() -> None:

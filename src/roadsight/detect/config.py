@@ -80,6 +80,10 @@ class SyntheticData:
     anchors should describe the camera the model is for, and the synthetic world's boxes are
     larger than real KITTI's (median height 31 vs 20 px at 512x160; k-means anchors of one real
     root cover the other's boxes at mean best IoU 0.70, the synthetic ones at 0.61-0.64).
+    Better coverage did not mean a better detector in the one measurement so far
+    (``kitti-fewshot-cpu``, seed 0, one fold of ``detect cv`` on the 40 real frames: the
+    held-out root's Car Moderate 11.51 with ``data``, 17.77 with ``all``), so the preset keeps
+    ``all``; with other cameras it is worth measuring.
     """
 
     frames: int = 300

@@ -17,13 +17,6 @@ anchors. Without a background term every anchor learns to fire, so we add one, a
   torchvision ships only the sigmoid form (``torchvision.ops.sigmoid_focal_loss``), whose
   scores would not be the softmax the post-processing and the exports read.
 
-``quality_focal`` (with ``"focal"``): a positive's target is no longer its class with
-certainty but its class with probability q = IoU of its (detached) predicted box with its ground
-truth, background with 1 - q, and the modulating factor is ``|q - p_class| ** focal_gamma`` (Li
-et al.'s quality focal loss, 2020, in softmax form). Why: a class score then also says how well
-the box fits, so NMS keeps, and AP ranks first, the tight boxes. KITTI scores a car at IoU 0.7,
-and the few-shot model's boxes are found but loose (``detect.postprocess``).
-
 ``iou_weight`` > 0 adds a term on the decoded boxes of the positives, the Distance-IoU loss
 (Zheng et al., 2020; ``torchvision.ops.distance_box_iou_loss``): smooth-L1 on the offsets
 weighs every coordinate alike, while KITTI scores a car by IoU >= 0.7, which a loss on IoU
@@ -61,7 +54,6 @@ class DetectionLoss:
     # (416 training cars, 136 pedestrians, 37 cyclists, and a car matches more anchors).
     class_weights: list[float] | None = None
     iou_weight: float = 0.0
-    quality_focal: bool = False
 
     def __call__(self, deltas: Tensor, logits: Tensor, anchors: Tensor, matches: Tensor,
                  targets: list[dict[str, Tensor]], coder: BoxCoder) -> dict[str, Tensor]:
@@ -84,16 +76,14 @@ class DetectionLoss:
         loss_box = (F.smooth_l1_loss(deltas[positive], box_targets, beta=1 / 9,
                                      reduction="none").sum(dim=1) * weight).sum() \
             / n_matched  # eq. 3.4
-        if self.background == "squeezedet" or self.quality_focal:
-            with torch.no_grad():
-                pred = coder.decode_single(deltas[positive].detach(), anchors_pos)
-                iou = box_iou(pred, gt_boxes[positive]).diagonal() if len(pred) else pred[:, 0]
         if self.background == "ssd":
             terms = self._ssd(logits, labels, positive, matches == NEGATIVE, n_matched, weight)
         elif self.background == "focal":
-            terms = self._focal(logits, labels, positive, matches == NEGATIVE, n_matched, weight,
-                                iou if self.quality_focal else None)
+            terms = self._focal(logits, labels, positive, matches == NEGATIVE, n_matched, weight)
         elif self.background == "squeezedet":
+            with torch.no_grad():
+                pred = coder.decode_single(deltas[positive].detach(), anchors_pos)
+                iou = box_iou(pred, gt_boxes[positive]).diagonal() if len(pred) else pred[:, 0]
             terms = self._squeezedet(logits, labels, positive, matches == NEGATIVE, n_matched,
                                      iou, weight)
         else:
@@ -129,21 +119,11 @@ class DetectionLoss:
         return {"loss_cls": loss_cls, "loss_bg": loss_bg}
 
     def _focal(self, logits: Tensor, labels: Tensor, positive: Tensor, negative: Tensor,
-               n_matched: Tensor, weight: Tensor, quality: Tensor | None = None
-               ) -> dict[str, Tensor]:
-        """``quality``: the positives' target probability of their class (``quality_focal``);
-        None: 1."""
+               n_matched: Tensor, weight: Tensor) -> dict[str, Tensor]:
         ce = F.cross_entropy(logits.flatten(0, 1), labels.flatten(),
                              reduction="none").view(labels.shape)  # (N, A) = -log p_true
         focal = (1 - torch.exp(-ce)) ** self.focal_gamma * ce
-        if quality is None:
-            loss_cls = (focal[positive] * weight).sum() / n_matched
-        else:
-            log_p = logits[positive].log_softmax(dim=-1)  # (P, 1+C)
-            log_class = log_p.gather(1, labels[positive][:, None]).squeeze(1)
-            soft_ce = -(quality * log_class + (1 - quality) * log_p[:, 0])
-            scale = (quality - log_class.exp()).abs() ** self.focal_gamma
-            loss_cls = (scale * soft_ce * weight).sum() / n_matched
+        loss_cls = (focal[positive] * weight).sum() / n_matched
         loss_bg = focal[negative].sum() / n_matched
         return {"loss_cls": loss_cls, "loss_bg": loss_bg}
 
