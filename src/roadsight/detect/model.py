@@ -80,9 +80,7 @@ class Detector(nn.Module):
         """Network part: ``(B, 3, H, W)`` -> deltas ``(B, A, 4)``, logits ``(B, A, 1+C)``,
         anchors ``(A, 4)``, all at ``size`` (default ``input_size``)."""
         size = self.input_size if size is None else tuple(size)
-        if tuple(images.shape[-2:]) != size:
-            images = F.interpolate(images, size=size, mode="bilinear", align_corners=False,
-                                   antialias=True)
+        images = resized(images, size)
         _, deltas, logits, sizes = self.maps((images - self.mean) / self.std)
         return deltas, logits, self.anchors(sizes, size)
 
@@ -100,6 +98,7 @@ class Detector(nn.Module):
         """
         post = self.postprocess
         height, width = self.input_size
+        images = resized(images, self.input_size)  # the frame every view is mapped back to
         views = []
         for scale in post.test_time_scales:
             size = (round(height * scale), round(width * scale))
@@ -165,6 +164,14 @@ class Detector(nn.Module):
         detections = self.postprocess(boxes, scores, self.input_size)
         return [rescale(d, self.input_size, size) for d, size in zip(detections, sizes,
                                                                       strict=True)]
+
+
+def resized(images: Tensor, size: tuple[int, int]) -> Tensor:
+    """``images`` at ``(H, W)`` ``size``, antialiased like the training resize
+    (``datasets.transforms``), so a 2x downscale looks the same at training and at test time."""
+    if tuple(images.shape[-2:]) == tuple(size):
+        return images
+    return F.interpolate(images, size=size, mode="bilinear", align_corners=False, antialias=True)
 
 
 def rescale(detection: dict[str, Tensor], from_size: tuple[int, int],
