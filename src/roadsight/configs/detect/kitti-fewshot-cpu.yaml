@@ -10,24 +10,34 @@
 # 512x160 (see that file for why each departs from the document's).
 # The model is synth-cpu-10m's new one (stride-16 + stride-8 taps fused by FPN, focal loss,
 # densified thin anchors, best_k 4, class weights, per-class top-k; see that file).
-# Measured on 2026-12-21/22 (`roadsight detect cv --config kitti-fewshot-cpu --data
-# shared/data/kitti_object --data shared/data/kitti_object_val --out OUT`: each root held out
-# once, the fold trained on the other's 20 frames predicts it, both roots' out-of-fold result
-# files scored in ONE KITTI evaluation; objects per cell Car 31/62/72), one thread per run with
-# two runs sharing the 2 cores, seed 0, AP|R40 Car Easy / Moderate / Hard, each row's fold
-# checkpoints scored with NMS only and with this file's test-time flip + box voting 0.5:
-#                                          NMS only               + flip + voting
-#   this preset                           22.18 / 20.71 / 18.53   27.12 / 28.49 / 24.96
-#   without copy-paste                    15.66 / 15.44 / 13.24   17.33 / 20.30 / 18.00
-#   pretrained, fine-tuned on real only   10.59 / 14.42 / 13.36   14.13 / 18.88 / 17.13
-#   real frames only, from scratch        13.10 / 12.31 / 10.24   11.27 / 13.26 / 11.66
-#   its synthetic pretraining, zero-shot   0.02 /  0.09 /  0.06    0.01 /  0.12 /  0.10
-# Flip + voting helps because the error is localisation, not recall: out of fold nearly every
-# Moderate car has a box at IoU 0.5, only about a third at the 0.7 that Car is scored at.
-# Seeds matter more than any of that: Car Moderate with flip + voting was 28.49 / 19.33 / 9.39
-# for seeds 0 / 1 / 2 (each with its own pretraining and k-means anchors). Pedestrian (10
-# Moderate objects) and Cyclist (2) stay ~0. Time: rendering 0.4 min, the pretraining
-# 14.2 min (cached for later runs), each fine-tuning 6.6-7.2 min.
+# Measured with `roadsight detect cv --config kitti-fewshot-cpu --data shared/data/kitti_object
+# --data shared/data/kitti_object_val --out OUT`: each root held out once, the fold trained on
+# the other's 20 frames predicts it, both roots' out-of-fold result files scored in ONE KITTI
+# evaluation (objects per cell Car 31/62/72); one thread per run, two runs sharing 2 cores.
+# This file's recipe on main (2026-12-22), three seeds (each its own pretraining and k-means
+# anchors), each seed's fold checkpoints scored three ways, Car AP|R40 Moderate:
+#                       NMS only   + flip + voting 0.5   + five scales (this file)
+#   seed 0               15.83         23.00                  26.11
+#   seed 1               13.74         15.99                  22.73
+#   seed 2                8.52          9.39                   9.89
+#   mean                 12.70         16.13                  19.58
+# The views help because the error is localisation, not recall: out of fold nearly every
+# Moderate car has a box at IoU 0.5, only about a third at the 0.7 that Car is scored at, and
+# voting over ten views (five scales, each mirrored) averages that scatter. They cost ten passes
+# of the network per frame (~10x the time of one); `model.postprocess.test_time_scales=[1.0]`
+# and `test_time_flip=false` give the single pass back. Seeds matter more than any recipe step
+# measured: seed 2 stays near 10 however it is scored. Pedestrian (10 Moderate objects) and
+# Cyclist (2) stay ~0. Zero-shot (the pretraining alone) 0.26 with flip + voting, 1.53 with the
+# scales (seed 0).
+# Ablation, seed 0, on the recipe before 2026-12-22's k-means fix (its anchors differ), Car
+# E / M / H, NMS only -> + flip + voting:
+#   this recipe                           22.18 / 20.71 / 18.53 -> 27.12 / 28.49 / 24.96
+#   without copy-paste                    15.66 / 15.44 / 13.24 -> 17.33 / 20.30 / 18.00
+#   pretrained, fine-tuned on real only   10.59 / 14.42 / 13.36 -> 14.13 / 18.88 / 17.13
+#   real frames only, from scratch        13.10 / 12.31 / 10.24 -> 11.27 / 13.26 / 11.66
+#   its synthetic pretraining, zero-shot   0.02 /  0.09 /  0.06 ->  0.01 /  0.12 /  0.10
+# Time: rendering 0.4 min, the pretraining 14.2 min (cached for later runs), each fine-tuning
+# 6.6-7.2 min.
 # The older, smaller runs (416x128, 200 + 60 steps) reached Car Moderate 0.03 and less.
 model:
   backbone: {name: squeezenet_v1, taps: [fire11, fire5], weights: null, batch_norm: true}
