@@ -76,15 +76,17 @@ def with_kmeans_anchors(config: DetectConfig, frames: Sequence[DetectionFrames]
     return replace(config, model=replace(config.model, anchors=np.round(shapes, 2).tolist()))
 
 
-def anchors_for_pretraining(config: DetectConfig, data: Sequence[Path]) -> DetectConfig:
+def anchors_for_pretraining(config: DetectConfig, data_frames: Sequence[DetectionFrames]
+                            ) -> DetectConfig:
     """``config`` with the anchors its synthetic pretraining is to learn set, where they come
-    from the ``--data`` roots (``data.synthetic.anchors_from: data``); else unchanged. Called
-    before the pretraining, whose config (and cache key) then holds them."""
+    from the ``--data`` roots' train frames ``data_frames`` (``data.synthetic.anchors_from:
+    data``); else unchanged. Called before the pretraining, whose config (and cache key) then
+    holds them. ``train`` passes the frames it trains on, so their labels and images are read
+    once (``DetectionFrames`` caches them)."""
     spec = config.data.synthetic
     if spec is None or spec.anchors_from != "data" or config.model.anchors is not None:
         return config
-    return with_kmeans_anchors(config, [_frames(config, root, config.data.train_split)
-                                        for root in data])
+    return with_kmeans_anchors(config, data_frames)
 
 
 def lr_lambda(config: DetectConfig):
@@ -118,7 +120,9 @@ def make_optimizer(config: DetectConfig, model: torch.nn.Module) -> torch.optim.
     raise ValueError(f"unknown optimizer {optim.name!r} (sgd or adamw)")
 
 
-def _frames(config: DetectConfig, data: Path, split: str) -> DetectionFrames:
+def detection_frames(config: DetectConfig, data: Path, split: str) -> DetectionFrames:
+    """``data``'s ``split`` frames at ``config``'s input size and classes, as training reads
+    them."""
     m = config.model
     # Without ImageSets/<split>.txt every frame is used (said in the CLI's output).
     chosen = split if KittiObjectRoot(data).split_path(split).exists() else "all"
@@ -154,12 +158,13 @@ def train(config: DetectConfig, data: str | Path | Sequence[str | Path], run_dir
     if not data:
         raise RoadsightError("no training data: give at least one --data root")
     roots, weights = training_roots(config, data, progress)
-    train_frames = [_frames(config, root, config.data.train_split) for root in roots]
-    val_frames = _frames(config, data[0], config.data.val_split)
+    train_frames = [detection_frames(config, root, config.data.train_split)
+                    for root in roots]
+    val_frames = detection_frames(config, data[0], config.data.val_split)
     state = None
     spec = config.data.synthetic
     if init is None:
-        config = anchors_for_pretraining(config, data)
+        config = anchors_for_pretraining(config, train_frames[len(roots) - len(data):])
     if spec is not None and spec.pretrain_steps > 0 and init is None and not resume:
         init = pretrained_checkpoint(config, device, progress)
     if init is not None and not resume:
