@@ -144,6 +144,26 @@ def test_anchor_centres_sit_on_their_cells_receptive_field(name: str, tap: str) 
         assert float(centre_y[cell]) == pytest.approx(centre, abs=0.01), cell
 
 
+def test_kmeans_restarts_keep_the_start_with_the_lowest_mean_distance() -> None:
+    # Twelve loose clusters for five centroids: single starts end in different optima.
+    rng = np.random.default_rng(3)
+    centres = rng.uniform(5, 150, size=(12, 2))
+    boxes = np.concatenate([c * rng.uniform(0.8, 1.25, size=(40, 2)) for c in centres])
+    singles = [anchors_kmeans(boxes, 5, seed=s, restarts=1) for s in range(6)]
+    covers = [mean_best_iou(boxes, a) for a in singles]
+    assert max(covers) - min(covers) > 0.01  # the starts do disagree, so the choice matters
+    best = anchors_kmeans(boxes, 5, seed=0, restarts=6)
+    np.testing.assert_allclose(best, singles[int(np.argmax(covers))])
+    # Euclidean: the kept run is the one with the lowest mean squared distance.
+    singles = [anchors_kmeans(boxes, 5, "euclidean", seed=s, restarts=1) for s in range(6)]
+    sse = [(np.linalg.norm(boxes[:, None] - a[None], axis=2).min(axis=1) ** 2).mean()
+           for a in singles]
+    np.testing.assert_allclose(anchors_kmeans(boxes, 5, "euclidean", seed=0, restarts=6),
+                               singles[int(np.argmin(sse))])
+    with pytest.raises(ValueError, match="restarts"):
+        anchors_kmeans(boxes, 5, restarts=0)
+
+
 def test_kmeans_skips_boxes_without_area_whatever_the_seed() -> None:
     # A third of the labels clipped to lines: seeded on one of them, k-means++ drew from NaN.
     boxes = planted_boxes()

@@ -95,6 +95,52 @@ def test_anchors_from_data_are_the_real_roots_kmeans_and_the_pretraining_learns_
     assert sorted(map(str, saved)) == sorted(map(str, anchors.values()))
 
 
+def test_a_pretraining_is_cached_under_its_anchors_and_not_reused_for_others(
+        tiny_kitti, tiny_config, tmp_path, monkeypatch) -> None:
+    import roadsight.detect.anchors as anchors_module
+    import roadsight.detect.train as train_module
+
+    monkeypatch.setenv("ROADSIGHT_CACHE", str(tmp_path / "cache"))
+    config = apply_overrides(
+        dataclasses.replace(DetectConfig(), model=tiny_config(anchors="null", anchors_k=2)),
+        [*TINY_RUN, "data.synthetic={frames: 8, seed: 1, randomize: 1, width: 192, "
+                    "height: 96, share: 0.5, pretrain_steps: 1}"])
+    _, first = train(config, [tiny_kitti], tmp_path / "a", progress=False)
+    train(config, [tiny_kitti], tmp_path / "b", progress=False)
+    assert len(list((tmp_path / "cache").glob("pretrain-*"))) == 1  # reused by the same run
+    # A k-means that finds other shapes for the same labels (as a change to it would) must
+    # pretrain anew: a pretraining learnt on the old anchors does not fit the new ones.
+    monkeypatch.setattr(train_module, "anchors_kmeans",
+                        lambda *a, **k: 1.5 * anchors_module.anchors_kmeans(*a, **k))
+    _, second = train(config, [tiny_kitti], tmp_path / "c", progress=False)
+    pretrained = sorted((tmp_path / "cache").glob("pretrain-*/checkpoints/last.pt"))
+    assert len(pretrained) == 2
+    assert np.allclose(second.model.anchors, 1.5 * np.array(first.model.anchors), atol=0.02)
+    saved = sorted(str(load_checkpoint(p)["config"]["model"]["anchors"]) for p in pretrained)
+    assert saved == sorted([str(first.model.anchors), str(second.model.anchors)])
+
+
+def test_the_runs_seed_does_not_change_its_kmeans_anchors(tiny_kitti, tiny_config,
+                                                           monkeypatch) -> None:
+    import roadsight.detect.anchors as anchors_module
+    import roadsight.detect.train as train_module
+    from roadsight.datasets.detection import DetectionFrames
+
+    seeds = []
+
+    def recording(*args, **kwargs):
+        seeds.append(args[3] if len(args) > 3 else kwargs.get("seed", 0))
+        return anchors_module.anchors_kmeans(*args, **kwargs)
+
+    monkeypatch.setattr(train_module, "anchors_kmeans", recording)
+    model = tiny_config(anchors="null", anchors_k=2)
+    frames = DetectionFrames(tiny_kitti, model.classes, model.input_size, split="train")
+    found = [train_module.with_kmeans_anchors(
+        dataclasses.replace(DetectConfig(), model=model, seed=seed), [frames]).model.anchors
+        for seed in (0, 5)]
+    assert found[0] == found[1] and seeds == [0, 0]
+
+
 def test_unknown_anchors_from_is_refused(tiny_config) -> None:
     from roadsight.core.errors import ConfigError
 

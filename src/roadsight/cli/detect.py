@@ -46,9 +46,13 @@ def _size(text: str) -> tuple[int, int]:
               help="ImageSets split to use ('all' for every frame; 'all' is used if missing).")
 @click.option("--save", type=OutputPath(dir_okay=False), default=None,
               help="Write the preset with these anchors to this YAML file.")
-@click.option("--seed", default=0, show_default=True, help="Seed of the k-means++ start.")
+@click.option("--seed", default=0, show_default=True,
+              help="Seed of the first k-means++ start (restart i uses seed + i).")
+@click.option("--restarts", type=click.IntRange(min=1), default=10, show_default=True,
+              help="k-means runs from different starts; the one with the lowest mean distance "
+                   "is kept (training uses 10, seed 0).")
 def anchors(data: str, k: int, distance: str, preset: str, split: str, save: str | None,
-            seed: int) -> None:
+            seed: int, restarts: int) -> None:
     """k-means anchor shapes (w, h in network-input pixels) from the ground-truth boxes."""
     from roadsight.core.config import save_config
     from roadsight.datasets.detection import DetectionFrames
@@ -60,7 +64,7 @@ def anchors(data: str, k: int, distance: str, preset: str, split: str, save: str
     config = load_detect_config(preset)
     chosen = split if KittiObjectRoot(data).split_path(split).exists() else "all"
     frames = DetectionFrames(data, config.model.classes, config.model.input_size, split=chosen)
-    sizes, shapes = kmeans_anchors(frames, k, distance, seed, k_name="--k")
+    sizes, shapes = kmeans_anchors(frames, k, distance, seed, k_name="--k", restarts=restarts)
     w, h = config.model.input_size
     click.echo(f"# {k} anchors from {len(sizes)} boxes in {len(frames)} frames ({chosen}), "
                f"input {w}x{h}, distance {distance}; mean best IoU "

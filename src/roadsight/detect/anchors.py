@@ -34,15 +34,40 @@ def _distance(wh: np.ndarray, centroids: np.ndarray, metric: str) -> np.ndarray:
 
 
 def anchors_kmeans(wh: np.ndarray, k: int, metric: str = "iou", seed: int = 0,
-                   iterations: int = 300) -> np.ndarray:
-    """k-means (k-means++ seeding, Lloyd updates) of box sizes ``(N, 2)``; ``(k, 2)`` by area."""
+                   iterations: int = 300, restarts: int = 10) -> np.ndarray:
+    """k-means (k-means++ seeding, Lloyd updates) of box sizes ``(N, 2)``; ``(k, 2)`` by area.
+
+    The best of ``restarts`` runs (seeds ``seed``, ``seed + 1``, ...) by the k-means objective
+    (mean distance of each box to its centroid), as scikit-learn's ``n_init``. Why: one start
+    lands in a local optimum that depends on its seed. On kitti-fewshot-cpu's synthetic labels
+    the first three seeds gave three anchor sets (mean best IoU 0.749, 0.761, 0.743), one with
+    a 2x23 px sliver, and the detectors trained on them differed as much as any recipe change.
+    """
     wh = np.asarray(wh, dtype=np.float64).reshape(-1, 2)
     # A box without area (a label clipped to a line at the image edge) is no anchor shape,
     # and two of them make 1 - IoU a 0/0: k-means++ then drew from NaN probabilities.
     wh = wh[(wh > 0).all(axis=1)]
     if len(wh) < k:
         raise ValueError(f"k-means needs at least k={k} boxes with an area, got {len(wh)}")
-    rng = np.random.default_rng(seed)
+    if restarts < 1:
+        raise ValueError(f"k-means restarts: {restarts}; at least 1")
+    runs = [_lloyd(wh, k, metric, np.random.default_rng(seed + i), iterations)
+            for i in range(restarts)]
+    # min() keeps the first of equal objectives, so the result is the same on every machine.
+    centroids = min(runs, key=lambda c: float(_objective(wh, c, metric)))
+    return centroids[np.argsort(centroids[:, 0] * centroids[:, 1])]
+
+
+def _objective(wh: np.ndarray, centroids: np.ndarray, metric: str) -> float:
+    """What Lloyd's updates lower: the mean distance (squared for Euclidean) to the nearest
+    centroid."""
+    nearest = _distance(wh, centroids, metric).min(axis=1)
+    return float((nearest ** 2 if metric == "euclidean" else nearest).mean())
+
+
+def _lloyd(wh: np.ndarray, k: int, metric: str, rng: np.random.Generator, iterations: int
+           ) -> np.ndarray:
+    """One k-means run from a k-means++ start drawn with ``rng``."""
     centroids = wh[[rng.integers(len(wh))]]
     while len(centroids) < k:
         nearest = _distance(wh, centroids, metric).min(axis=1) ** 2
@@ -61,7 +86,7 @@ def anchors_kmeans(wh: np.ndarray, k: int, metric: str = "iou", seed: int = 0,
             members = wh[assign == j]
             # An emptied cluster restarts at the worst-served box instead of dying.
             centroids[j] = members.mean(axis=0) if len(members) else wh[dist.min(axis=1).argmax()]
-    return centroids[np.argsort(centroids[:, 0] * centroids[:, 1])]
+    return centroids
 
 
 def mean_best_iou(wh: np.ndarray, anchors: np.ndarray) -> float:

@@ -2,9 +2,10 @@
 
 Why cached and keyed on its config: the pretraining sees only synthetic frames, so every run
 of a preset on any real roots (the folds of a cross-validation, a user's next camera) shares
-it; training it once is most of the compute saved. (With ``data.synthetic.anchors_from: data``
-the anchors come from the real roots' labels and are part of the key: roots with other
-anchors pretrain again.) Its config is the main run's without the
+it; training it once is most of the compute saved. The key holds the anchors it learns
+(``train`` runs their k-means before, ``detect.train.anchors_for_pretraining``), so a change to
+the k-means, or ``data.synthetic.anchors_from: data`` on roots with other boxes, pretrains
+again rather than reuse a head learnt on other shapes. Its config is the main run's without the
 real data, copy-paste or synthetic mixing, for ``pretrain_steps`` steps, so its checkpoint
 has the main run's classes, input size and backbone, and ``--init``'s checks pass. Its
 post-processing is left at the defaults: it does not change training, so a preset that only

@@ -52,8 +52,8 @@ def label_sizes(frames: DetectionFrames) -> np.ndarray:
 
 
 def kmeans_anchors(frames: DetectionFrames | Sequence[DetectionFrames], k: int,
-                   distance: str = "iou", seed: int = 0, k_name: str = "model.anchors_k"
-                   ) -> tuple[np.ndarray, np.ndarray]:
+                   distance: str = "iou", seed: int = 0, k_name: str = "model.anchors_k",
+                   restarts: int = 10) -> tuple[np.ndarray, np.ndarray]:
     """(box sizes, k-means anchor shapes) of the labels of ``frames`` (one set or several
     roots'); too few boxes is a user error that says how many there are, how many are needed
     and what to change."""
@@ -66,27 +66,39 @@ def kmeans_anchors(frames: DetectionFrames | Sequence[DetectionFrames], k: int,
             f"{sum(len(f) for f in sets)} frames used hold {len(sizes)} boxes of "
             f"{', '.join(sets[0].classes)}: label more frames, lower {k_name}, or give the "
             f"anchors (model.anchors, e.g. from a larger set with `roadsight detect anchors`)")
-    return sizes, anchors_kmeans(sizes, k, distance, seed)
+    return sizes, anchors_kmeans(sizes, k, distance, seed, restarts=restarts)
 
 
 def with_kmeans_anchors(config: DetectConfig, frames: Sequence[DetectionFrames]
                         ) -> DetectConfig:
-    """``config`` with ``model.anchors`` set to k-means shapes of ``frames``' labels."""
-    _, shapes = kmeans_anchors(list(frames), config.model.anchors_k, seed=config.seed)
+    """``config`` with ``model.anchors`` set to k-means shapes of ``frames``' labels.
+
+    The k-means seed is fixed, not the run's: the anchors describe the labels, and with
+    restarts (``anchors_kmeans``) the same labels give the same shapes, so runs that differ
+    only in ``seed`` measure the training's randomness, not also three anchor sets.
+    """
+    _, shapes = kmeans_anchors(list(frames), config.model.anchors_k)
     return replace(config, model=replace(config.model, anchors=np.round(shapes, 2).tolist()))
 
 
-def anchors_for_pretraining(config: DetectConfig, data_frames: Sequence[DetectionFrames]
-                            ) -> DetectConfig:
-    """``config`` with the anchors its synthetic pretraining is to learn set, where they come
-    from the ``--data`` roots' train frames ``data_frames`` (``data.synthetic.anchors_from:
-    data``); else unchanged. Called before the pretraining, whose config (and cache key) then
-    holds them. ``train`` passes the frames it trains on, so their labels and images are read
-    once (``DetectionFrames`` caches them)."""
+def anchors_for_pretraining(config: DetectConfig, synthetic_frames: DetectionFrames,
+                            data_frames: Sequence[DetectionFrames]) -> DetectConfig:
+    """``config`` with the anchors its synthetic pretraining is to learn set: k-means on the
+    synthetic train frames ``synthetic_frames`` (``data.synthetic.anchors_from: all``; with
+    ``pretrain_steps`` 0 there is no pretraining and ``train`` runs it on every root later), or
+    on the ``--data`` roots' train frames ``data_frames`` (``anchors_from: data``); else
+    unchanged. Why before the pretraining: its config, and so its cache key, then holds the
+    anchors, and a cached pretraining is only reused by runs with the anchors it learnt (one
+    learnt on the shapes of an older k-means is not). ``train`` passes the frames it trains on,
+    so their labels and images are read once (``DetectionFrames`` caches them)."""
     spec = config.data.synthetic
-    if spec is None or spec.anchors_from != "data" or config.model.anchors is not None:
+    if spec is None or config.model.anchors is not None:
         return config
-    return with_kmeans_anchors(config, data_frames)
+    if spec.anchors_from == "data":
+        return with_kmeans_anchors(config, data_frames)
+    if spec.pretrain_steps > 0:
+        return with_kmeans_anchors(config, [synthetic_frames])
+    return config
 
 
 def lr_lambda(config: DetectConfig):
@@ -164,7 +176,8 @@ def train(config: DetectConfig, data: str | Path | Sequence[str | Path], run_dir
     state = None
     spec = config.data.synthetic
     if init is None:
-        config = anchors_for_pretraining(config, train_frames[len(roots) - len(data):])
+        config = anchors_for_pretraining(config, train_frames[0],
+                                         train_frames[len(roots) - len(data):])
     if spec is not None and spec.pretrain_steps > 0 and init is None and not resume:
         init = pretrained_checkpoint(config, device, progress)
     if init is not None and not resume:
