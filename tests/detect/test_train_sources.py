@@ -120,27 +120,6 @@ def test_a_pretraining_is_cached_under_its_anchors_and_not_reused_for_others(
     assert saved == sorted([str(first.model.anchors), str(second.model.anchors)])
 
 
-def test_the_runs_seed_does_not_change_its_kmeans_anchors(tiny_kitti, tiny_config,
-                                                           monkeypatch) -> None:
-    import roadsight.detect.anchors as anchors_module
-    import roadsight.detect.train as train_module
-    from roadsight.datasets.detection import DetectionFrames
-
-    seeds = []
-
-    def recording(*args, **kwargs):
-        seeds.append(args[3] if len(args) > 3 else kwargs.get("seed", 0))
-        return anchors_module.anchors_kmeans(*args, **kwargs)
-
-    monkeypatch.setattr(train_module, "anchors_kmeans", recording)
-    model = tiny_config(anchors="null", anchors_k=2)
-    frames = DetectionFrames(tiny_kitti, model.classes, model.input_size, split="train")
-    found = [train_module.with_kmeans_anchors(
-        dataclasses.replace(DetectConfig(), model=model, seed=seed), [frames]).model.anchors
-        for seed in (0, 5)]
-    assert found[0] == found[1] and seeds == [0, 0]
-
-
 def test_unknown_anchors_from_is_refused(tiny_config) -> None:
     from roadsight.core.errors import ConfigError
 

@@ -48,9 +48,9 @@ def _size(text: str) -> tuple[int, int]:
               help="Write the preset with these anchors to this YAML file.")
 @click.option("--seed", default=0, show_default=True,
               help="Seed of the first k-means++ start (restart i uses seed + i).")
-@click.option("--restarts", type=click.IntRange(min=1), default=10, show_default=True,
-              help="k-means runs from different starts; the one with the lowest mean distance "
-                   "is kept (training uses 10, seed 0).")
+@click.option("--restarts", type=click.IntRange(min=1), default=1, show_default=True,
+              help="k-means runs from different starts (seed, seed + 1, ...); the one with the "
+                   "lowest mean distance is kept. Training uses one start, the run's seed.")
 def anchors(data: str, k: int, distance: str, preset: str, split: str, save: str | None,
             seed: int, restarts: int) -> None:
     """k-means anchor shapes (w, h in network-input pixels) from the ground-truth boxes."""

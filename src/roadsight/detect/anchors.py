@@ -34,14 +34,15 @@ def _distance(wh: np.ndarray, centroids: np.ndarray, metric: str) -> np.ndarray:
 
 
 def anchors_kmeans(wh: np.ndarray, k: int, metric: str = "iou", seed: int = 0,
-                   iterations: int = 300, restarts: int = 10) -> np.ndarray:
+                   iterations: int = 300, restarts: int = 1) -> np.ndarray:
     """k-means (k-means++ seeding, Lloyd updates) of box sizes ``(N, 2)``; ``(k, 2)`` by area.
 
-    The best of ``restarts`` runs (seeds ``seed``, ``seed + 1``, ...) by the k-means objective
-    (mean distance of each box to its centroid), as scikit-learn's ``n_init``. Why: one start
-    lands in a local optimum that depends on its seed. On kitti-fewshot-cpu's synthetic labels
-    the first three seeds gave three anchor sets (mean best IoU 0.749, 0.761, 0.743), one with
-    a 2x23 px sliver, and the detectors trained on them differed as much as any recipe change.
+    ``restarts`` > 1 keeps the best of that many runs (seeds ``seed``, ``seed + 1``, ...) by the
+    k-means objective (mean distance of each box to its centroid), as scikit-learn's
+    ``n_init``: one start lands in a local optimum that depends on its seed. Training keeps one
+    start with the run's seed: on kitti-fewshot-cpu the best-of-10 anchors (mean best IoU 0.762
+    on the synthetic labels, against 0.749 / 0.761 / 0.743 for seeds 0 / 1 / 2) did not make a
+    better detector (Car Moderate out of fold 27.70 / 8.59 / 14.26 against 26.11 / 22.73 / 9.89).
     """
     wh = np.asarray(wh, dtype=np.float64).reshape(-1, 2)
     # A box without area (a label clipped to a line at the image edge) is no anchor shape,

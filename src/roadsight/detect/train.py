@@ -53,7 +53,7 @@ def label_sizes(frames: DetectionFrames) -> np.ndarray:
 
 def kmeans_anchors(frames: DetectionFrames | Sequence[DetectionFrames], k: int,
                    distance: str = "iou", seed: int = 0, k_name: str = "model.anchors_k",
-                   restarts: int = 10) -> tuple[np.ndarray, np.ndarray]:
+                   restarts: int = 1) -> tuple[np.ndarray, np.ndarray]:
     """(box sizes, k-means anchor shapes) of the labels of ``frames`` (one set or several
     roots'); too few boxes is a user error that says how many there are, how many are needed
     and what to change."""
@@ -71,13 +71,8 @@ def kmeans_anchors(frames: DetectionFrames | Sequence[DetectionFrames], k: int,
 
 def with_kmeans_anchors(config: DetectConfig, frames: Sequence[DetectionFrames]
                         ) -> DetectConfig:
-    """``config`` with ``model.anchors`` set to k-means shapes of ``frames``' labels.
-
-    The k-means seed is fixed, not the run's: the anchors describe the labels, and with
-    restarts (``anchors_kmeans``) the same labels give the same shapes, so runs that differ
-    only in ``seed`` measure the training's randomness, not also three anchor sets.
-    """
-    _, shapes = kmeans_anchors(list(frames), config.model.anchors_k)
+    """``config`` with ``model.anchors`` set to k-means shapes of ``frames``' labels."""
+    _, shapes = kmeans_anchors(list(frames), config.model.anchors_k, seed=config.seed)
     return replace(config, model=replace(config.model, anchors=np.round(shapes, 2).tolist()))
 
 
