@@ -26,7 +26,10 @@
 # voting over ten views (five scales, each mirrored) averages that scatter. They cost ten passes
 # of the network per frame (~10x the time of one); `model.postprocess.test_time_scales=[1.0]`
 # and `test_time_flip=false` give the single pass back. Seeds matter more than any recipe step
-# measured: seed 2 stays near 10 however it is scored. Pedestrian (10 Moderate objects) and
+# measured: seed 2 stays near 10 however it is scored. Nor are the anchors the cause: the same
+# seeds with one best-of-10 k-means anchor set (seed 1's own set is within 2 px of it in every
+# shape) gave 27.70 / 8.59 / 14.26, seed 1 falling from 22.73 to 8.59; over all six runs Car
+# Moderate is 18.2 +- 8.4 (mean +- sd). Pedestrian (10 Moderate objects) and
 # Cyclist (2) stay ~0. Zero-shot (the pretraining alone) 0.26 with flip + voting, 1.53 with the
 # scales (seed 0).
 # Ablation, seed 0, on the recipe before 2026-12-22's k-means fix (its anchors differ), Car
