@@ -169,3 +169,25 @@ def test_cli_refuses_one_root_with_one_line(tiny_kitti, tmp_path, capsys) -> Non
     err = capsys.readouterr().err.strip()
     assert "at least two --data roots" in err and len(err.splitlines()) == 1
     assert not (tmp_path / "cv").exists()
+
+
+def test_an_interrupted_fold_with_kmeans_anchors_continues_from_its_checkpoint(
+        tmp_path, two_roots, tiny_config) -> None:
+    from roadsight.core.checkpoint import load_checkpoint
+    from roadsight.detect.train import train
+
+    config = apply_overrides(
+        dataclasses.replace(DetectConfig(), model=tiny_config(anchors="null", anchors_k=2)),
+        TINY_RUN)
+    fold = tmp_path / "cv" / "fold-0"
+    # Stopped after one step: a checkpoint, no done.json. Its anchors were resolved by k-means
+    # at its start, so the preset's `anchors: null` differs from the saved run's; the resume
+    # must take the saved ones, not refuse (or, worse, run k-means again).
+    interrupted = apply_overrides(config, ["loop.steps=1", "loop.checkpoint_every=1"])
+    train(interrupted, fold_plan(two_roots)[0].train, fold, progress=False)
+    saved = load_checkpoint(fold / "checkpoints" / "last.pt")
+    assert saved["step"] == 1
+    cv = crossval(config, two_roots, tmp_path / "cv", name="tiny", progress=False)
+    resumed = load_checkpoint(cv.folds[0]["model"])
+    assert resumed["step"] == 2
+    assert resumed["config"]["model"]["anchors"] == saved["config"]["model"]["anchors"]

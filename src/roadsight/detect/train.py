@@ -19,7 +19,7 @@ import torch
 
 from roadsight.core.config import config_to_dict
 from roadsight.core.errors import ConfigError, RoadsightError
-from roadsight.core.resume import check_resume
+from roadsight.core.resume import check_resume, saved_config
 from roadsight.core.seeding import seed_everything
 from roadsight.core.trainer import FitResult, fit
 from roadsight.datasets.copy_paste import crop_bank
@@ -96,6 +96,19 @@ def anchors_for_pretraining(config: DetectConfig, synthetic_frames: DetectionFra
     return config
 
 
+def with_saved_anchors(config: DetectConfig, run_dir: str | Path) -> DetectConfig:
+    """``config`` with ``model.anchors: null`` replaced by the anchors the run in ``run_dir``
+    saved, when it has a checkpoint. Why: k-means anchors are resolved once, at the run's
+    start, and are part of the run like its RNG; a resume with the same config (``detect cv``
+    continuing an interrupted fold) would otherwise differ from the saved run in
+    ``model.anchors`` and be refused."""
+    saved = saved_config(run_dir)
+    if config.model.anchors is not None or saved is None:
+        return config
+    anchors = saved.get("model", {}).get("anchors")
+    return replace(config, model=replace(config.model, anchors=anchors))
+
+
 def lr_lambda(config: DetectConfig):
     """Multiplier of the base lr at a step: warm-up, then ``lr_gamma`` every ``lr_step`` or
     a cosine down to 0 at ``loop.steps``."""
@@ -159,6 +172,7 @@ def train(config: DetectConfig, data: str | Path | Sequence[str | Path], run_dir
     of a whole detector checkpoint (``detect.init``)."""
     check_detect_config(config)
     if resume:
+        config = with_saved_anchors(config, run_dir)
         check_resume(run_dir, config_to_dict(config))
     seed_everything(config.seed)
     data = [Path(data)] if isinstance(data, (str, Path)) else [Path(d) for d in data]
