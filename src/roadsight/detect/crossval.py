@@ -145,9 +145,9 @@ def crossval(config: DetectConfig, roots: Sequence[str | Path], out: str | Path,
             start = time.perf_counter()
             # The same pretraining as the fold's own (anchors from its training roots' labels
             # with ``anchors_from: data``; otherwise one pretraining serves every fold).
-            roots, _ = training_roots(config, fold.train, progress)
+            sources, _ = training_roots(config, fold.train, progress)
             synthetic, *frames = [detection_frames(config, root, config.data.train_split)
-                                  for root in roots]
+                                  for root in sources]
             model = pretrained_checkpoint(anchors_for_pretraining(config, synthetic, frames),
                                           device, progress)
             wall = time.perf_counter() - start
