@@ -123,13 +123,7 @@ def crossval(config: DetectConfig, roots: Sequence[str | Path], out: str | Path,
 
     Every model is scored with ``config``'s post-processing (it does not change training),
     so changing only that re-scores a finished run without training it again."""
-    from roadsight.detect.pretrain import pretrained_checkpoint
-    from roadsight.detect.train import (
-        anchors_for_pretraining,
-        detection_frames,
-        train,
-        training_roots,
-    )
+    from roadsight.detect.train import detection_frames, pretraining_of, train, training_roots
     from roadsight.metrics.kitti_object import evaluate_frames
 
     folds = fold_plan(roots)
@@ -146,10 +140,9 @@ def crossval(config: DetectConfig, roots: Sequence[str | Path], out: str | Path,
             # The same pretraining as the fold's own (anchors from its training roots' labels
             # with ``anchors_from: data``; otherwise one pretraining serves every fold).
             sources, _ = training_roots(config, fold.train, progress)
-            synthetic, *frames = [detection_frames(config, root, config.data.train_split)
-                                  for root in sources]
-            model = pretrained_checkpoint(anchors_for_pretraining(config, synthetic, frames),
-                                          device, progress)
+            frames = [detection_frames(config, root, config.data.train_split)
+                      for root in sources]
+            _, model = pretraining_of(config, frames, device, progress)
             wall = time.perf_counter() - start
             n = predict_root(model, fold.held_out, data, device, config.model.postprocess)
             runs.append({"model": str(model), "trained_on": [], "scored": str(fold.held_out),

@@ -96,6 +96,22 @@ def anchors_for_pretraining(config: DetectConfig, synthetic_frames: DetectionFra
     return config
 
 
+def pretraining_of(config: DetectConfig, frames: Sequence[DetectionFrames], device: str = "cpu",
+                   progress: bool = True) -> tuple[DetectConfig, Path | None]:
+    """``config`` with the anchors its synthetic pretraining learns, and that pretraining's
+    last checkpoint (trained now unless cached; None when the config has none). ``frames``:
+    the run's training frames, the synthetic root's first (``training_roots``' order). Why one
+    function: a run's start (``train``) and the scoring of its pretraining alone (``detect cv
+    --zero-shot``) must find the same cached pretraining."""
+    spec = config.data.synthetic
+    if spec is None:
+        return config, None
+    config = anchors_for_pretraining(config, frames[0], frames[1:])
+    if spec.pretrain_steps <= 0:
+        return config, None
+    return config, pretrained_checkpoint(config, device, progress)
+
+
 def with_saved_anchors(config: DetectConfig, run_dir: str | Path) -> DetectConfig:
     """``config`` with ``model.anchors: null`` replaced by the anchors the run in ``run_dir``
     saved, when it has a checkpoint. Why: k-means anchors are resolved once, at the run's
@@ -183,12 +199,8 @@ def train(config: DetectConfig, data: str | Path | Sequence[str | Path], run_dir
                     for root in roots]
     val_frames = detection_frames(config, data[0], config.data.val_split)
     state = None
-    spec = config.data.synthetic
-    if init is None:
-        config = anchors_for_pretraining(config, train_frames[0],
-                                         train_frames[len(roots) - len(data):])
-    if spec is not None and spec.pretrain_steps > 0 and init is None and not resume:
-        init = pretrained_checkpoint(config, device, progress)
+    if init is None and not resume:  # a resumed run has its anchors (with_saved_anchors)
+        config, init = pretraining_of(config, train_frames, device, progress)
     if init is not None and not resume:
         config, state = init_weights(config, init)
     if config.model.anchors is None:
