@@ -125,3 +125,58 @@ def test_unknown_anchors_from_is_refused(tiny_config) -> None:
 
     with pytest.raises(ConfigError, match=r"anchors_from: 'real' is not one of \['all', 'data'\]"):
         apply_overrides(DetectConfig(), ["data.synthetic={anchors_from: real}"])
+
+
+def test_pretrain_candidates_start_the_run_from_the_best_on_synthetic_val(
+        tiny_kitti, tiny_config, tmp_path, monkeypatch) -> None:
+    import torch
+
+    import roadsight.detect.init as init_module
+    import roadsight.detect.train as train_module
+    from roadsight.detect.train import detection_frames, pretraining_of
+
+    monkeypatch.setenv("ROADSIGHT_CACHE", str(tmp_path / "cache"))
+    monkeypatch.setattr(torch, "get_num_threads", lambda: 2)  # side by side, on any machine
+    config = apply_overrides(
+        dataclasses.replace(DetectConfig(), model=tiny_config(anchors="null", anchors_k=2)),
+        [*TINY_RUN, "seed=3", "data.synthetic={frames: 8, seed: 1, randomize: 1, width: 192, "
+                              "height: 96, share: 0.5, pretrain_steps: 1, "
+                              "pretrain_candidates: 2}"])
+    roots, _ = training_roots(config, [tiny_kitti], progress=False)
+    frames = [detection_frames(config, root, "train") for root in roots]
+
+    def seed_of(path):
+        return load_checkpoint(path)["config"]["seed"]
+
+    for favoured in (3, 4):  # the run's own pretraining, then the next seed's
+        monkeypatch.setattr(train_module, "pretraining_score",
+                            lambda path, f=favoured: float(seed_of(path) == f))
+        chosen, checkpoint = pretraining_of(config, frames, progress=False)
+        assert seed_of(checkpoint) == favoured
+        assert chosen.seed == 3  # the run keeps its seed, and takes the chosen one's anchors
+        assert chosen.model.anchors == load_checkpoint(checkpoint)["config"]["model"]["anchors"]
+    pretrained = sorted((tmp_path / "cache").glob("pretrain-*/checkpoints/last.pt"))
+    assert len(pretrained) == 2  # trained once each (in worker processes), then reused
+    started_from = []
+
+    def init_weights(config, path):
+        started_from.append(path)
+        return init_module.init_weights(config, path)
+
+    monkeypatch.setattr(train_module, "init_weights", init_weights)
+    _, run = train(config, [tiny_kitti], tmp_path / "run", progress=False)
+    assert [seed_of(p) for p in started_from] == [4]
+    assert run.model.anchors == chosen.model.anchors
+
+
+def test_pretrain_candidates_need_a_pretraining(tiny_config) -> None:
+    from roadsight.core.errors import ConfigError
+    from roadsight.detect.config import check_detect_config
+
+    with pytest.raises(ConfigError, match=r"pretrain_candidates: 2 pretrainings to choose from, "
+                                           r"but data\.synthetic\.pretrain_steps is 0"):
+        check_detect_config(apply_overrides(
+            DetectConfig(), ["data.synthetic={pretrain_steps: 0, pretrain_candidates: 2}"]))
+    with pytest.raises(ConfigError, match="pretrain_candidates: 0 is out of range"):
+        check_detect_config(apply_overrides(
+            DetectConfig(), ["data.synthetic={pretrain_steps: 5, pretrain_candidates: 0}"]))

@@ -95,6 +95,9 @@ class SyntheticData:
     share: float = 0.5
     pretrain_steps: int = 0
     anchors_from: Literal["all", "data"] = "all"
+    # > 1: pretrain this many times (seeds seed, seed + 1, ...; each its own k-means anchors)
+    # and start from the one that scores best on the synthetic val frames (detect.pretrain).
+    pretrain_candidates: int = 1
 
 
 @dataclass
@@ -206,6 +209,13 @@ def check_detect_config(config: DetectConfig) -> DetectConfig:
               ("data.val_max_frames", config.data.val_max_frames >= 0),
               ("data.min_height", config.data.min_height >= 0),
               ("data.cache_mb", config.data.cache_mb >= 0)]
+    spec = config.data.synthetic
+    if spec is not None:
+        checks.append(("data.synthetic.pretrain_candidates", spec.pretrain_candidates >= 1))
+        if spec.pretrain_candidates > 1 and spec.pretrain_steps <= 0:
+            raise ConfigError(f"data.synthetic.pretrain_candidates: {spec.pretrain_candidates} "
+                              f"pretrainings to choose from, but data.synthetic.pretrain_steps "
+                              f"is {spec.pretrain_steps} (no pretraining)")
     for key, ok in checks:
         if not ok:
             section, _, name = key.rpartition(".")

@@ -12,12 +12,22 @@ post-processing is left at the defaults: it does not change training, so a prese
 changes how boxes are selected keeps its cached pretraining (whoever scores the pretrained
 model, e.g. ``detect cv --zero-shot``, applies the main config's). An
 interrupted pretraining resumes exactly (core.trainer) the next time it is needed.
+
+``data.synthetic.pretrain_candidates`` > 1 trains several pretrainings that differ only in
+their seed and lets the run start from the one that scores best on the synthetic val frames
+(``train.pretraining_of``). Why: 600 steps from scratch land anywhere between Car Moderate 9 and
+41 on their own world depending on the seed, the fine-tuned detector's real result follows
+(Spearman 0.94 over six ``kitti-fewshot-cpu`` runs), and choosing by synthetic frames needs no
+real label. On CPU the candidates train side by side, one process each with this process's
+threads shared out: the small network uses a second thread poorly, so two one-thread
+pretrainings take about the wall time of one two-thread one.
 """
 
 from __future__ import annotations
 
 import hashlib
 import shutil
+from collections.abc import Sequence
 from dataclasses import replace
 from pathlib import Path
 
@@ -38,15 +48,19 @@ def pretrain_config(config: DetectConfig) -> DetectConfig:
                    loop=replace(config.loop, steps=spec.pretrain_steps))
 
 
+def pretraining_folder(config: DetectConfig) -> Path:
+    """The cache folder of ``config``'s pretraining, keyed on its frames and its whole config."""
+    digest = hashlib.sha256(dump_config(pretrain_config(config)).encode()).hexdigest()[:12]
+    return cache_root() / f"pretrain-{cache_key(config.data.synthetic)}-{digest}"
+
+
 def pretrained_checkpoint(config: DetectConfig, device: str = "cpu", progress: bool = True
                           ) -> Path:
     """The last checkpoint of ``config``'s synthetic pretraining, trained now if not cached."""
     from roadsight.detect.train import train
 
     spec = config.data.synthetic
-    pre = pretrain_config(config)
-    digest = hashlib.sha256(dump_config(pre).encode()).hexdigest()[:12]
-    folder = cache_root() / f"pretrain-{cache_key(spec)}-{digest}"
+    folder = pretraining_folder(config)
     last, done = folder / "checkpoints" / "last.pt", folder / "done"
     if done.exists():
         return last
@@ -57,6 +71,71 @@ def pretrained_checkpoint(config: DetectConfig, device: str = "cpu", progress: b
         print(f"synthetic pretraining, {spec.pretrain_steps} steps, into {folder} (once)",
               flush=True)
     root = synthetic_root(spec, progress)
-    train(pre, [root], folder, resume=resume, device=device, progress=progress)
+    train(pretrain_config(config), [root], folder, resume=resume, device=device,
+          progress=progress)
     atomic_write_text(done, f"{last}\n")
     return last
+
+
+def _pretrain_in_worker(config: DetectConfig, device: str, threads: int) -> Path:
+    """One candidate in a worker process (top level, so that ``spawn`` can pickle it)."""
+    import torch
+
+    torch.set_num_threads(threads)
+    return pretrained_checkpoint(config, device, progress=False)
+
+
+def _logged_step(folder: Path) -> int:
+    """The last step a running pretraining has logged (0 before its first log line)."""
+    try:
+        return int((folder / "metrics.csv").read_text().rsplit("\n", 2)[-2].split(",")[0])
+    except (OSError, IndexError, ValueError):  # not written yet, or only its header
+        return 0
+
+
+def pretrained_checkpoints(configs: Sequence[DetectConfig], device: str = "cpu",
+                           progress: bool = True) -> list[Path]:
+    """The last checkpoints of several pretrainings, the uncached ones trained now: one at a
+    time on an accelerator, with one CPU thread or under torchrun (whose ranks train each one
+    together), else side by side in worker processes that share this process's threads (one
+    progress bar over all of them)."""
+    import torch
+    from tqdm import tqdm
+
+    from roadsight.core.distributed import launched_world
+
+    todo = [c for c in configs if not (pretraining_folder(c) / "done").exists()]
+    threads = torch.get_num_threads()
+    alone = device == "cpu" and launched_world()[1] == 1
+    workers = min(len(todo), threads) if alone else 1
+    if workers > 1:
+        import multiprocessing
+        from concurrent.futures import FIRST_EXCEPTION, ProcessPoolExecutor, wait
+
+        steps = todo[0].data.synthetic.pretrain_steps
+        folders = [pretraining_folder(c) for c in todo]
+        if progress:
+            print(f"{len(todo)} synthetic pretrainings side by side, {steps} steps each, into "
+                  f"{', '.join(str(f) for f in folders)} (once)", flush=True)
+        spawn = multiprocessing.get_context("spawn")  # fork would copy this process's threads
+        with ProcessPoolExecutor(workers, mp_context=spawn) as pool, \
+                tqdm(total=steps * len(todo), desc="synthetic pretrainings", leave=False,
+                     disable=not progress, dynamic_ncols=True) as bar:
+            futures = [pool.submit(_pretrain_in_worker, c, device, max(1, threads // workers))
+                       for c in todo]
+            pending = set(futures)
+            while pending:
+                finished, pending = wait(pending, timeout=5, return_when=FIRST_EXCEPTION)
+                for future in finished:
+                    future.result()  # a worker's error is raised here, as if trained here
+                bar.n = sum(_logged_step(f) for f in folders)
+                bar.refresh()
+    return [pretrained_checkpoint(c, device, progress) for c in configs]
+
+
+def pretraining_score(checkpoint: Path) -> float:
+    """A pretraining's mean AP|R40 on the synthetic val frames at its last step (saved with
+    the checkpoint by ``core.trainer``): what ``pretrain_candidates`` chooses by."""
+    from roadsight.core.checkpoint import peek_checkpoint
+
+    return float(peek_checkpoint(checkpoint)["metrics"]["map_r40"])

@@ -31,7 +31,7 @@ from roadsight.detect.evaluate import evaluate_predictor, metrics_of
 from roadsight.detect.init import init_weights
 from roadsight.detect.model import build_detector
 from roadsight.detect.predictor import TorchPredictor
-from roadsight.detect.pretrain import pretrained_checkpoint
+from roadsight.detect.pretrain import pretrained_checkpoints, pretraining_score
 from roadsight.detect.synthetic_cache import synthetic_root
 from roadsight.formats.kitti_object import KittiObjectRoot
 
@@ -100,16 +100,28 @@ def pretraining_of(config: DetectConfig, frames: Sequence[DetectionFrames], devi
                    progress: bool = True) -> tuple[DetectConfig, Path | None]:
     """``config`` with the anchors its synthetic pretraining learns, and that pretraining's
     last checkpoint (trained now unless cached; None when the config has none). ``frames``:
-    the run's training frames, the synthetic root's first (``training_roots``' order). Why one
-    function: a run's start (``train``) and the scoring of its pretraining alone (``detect cv
-    --zero-shot``) must find the same cached pretraining."""
+    the run's training frames, the synthetic root's first (``training_roots``' order). With
+    ``data.synthetic.pretrain_candidates`` > 1, the best of that many on the synthetic val
+    frames (``detect.pretrain``), with its anchors. Why one function: a run's start (``train``)
+    and the scoring of its pretraining alone (``detect cv --zero-shot``) must find the same
+    cached pretraining."""
     spec = config.data.synthetic
-    if spec is None:
-        return config, None
-    config = anchors_for_pretraining(config, frames[0], frames[1:])
-    if spec.pretrain_steps <= 0:
-        return config, None
-    return config, pretrained_checkpoint(config, device, progress)
+    if spec is None or spec.pretrain_steps <= 0:
+        return anchors_for_pretraining(config, frames[0], frames[1:]), None
+    candidates = [anchors_for_pretraining(replace(config, seed=config.seed + i), frames[0],
+                                          frames[1:])
+                  for i in range(spec.pretrain_candidates)]
+    checkpoints = pretrained_checkpoints(candidates, device, progress)
+    scores = [pretraining_score(c) for c in checkpoints]
+    best = int(np.argmax(scores))  # the first of equals: one candidate is the run's own
+    if progress and len(candidates) > 1:
+        listed = ", ".join(f"seed {c.seed} {s:.2f}" for c, s in zip(candidates, scores,
+                                                                    strict=True))
+        print(f"synthetic pretrainings, mean AP|R40 on synthetic val: {listed}; starting "
+              f"from seed {candidates[best].seed}'s", flush=True)
+    chosen = replace(config, model=replace(config.model,
+                                           anchors=candidates[best].model.anchors))
+    return chosen, checkpoints[best]
 
 
 def with_saved_anchors(config: DetectConfig, run_dir: str | Path) -> DetectConfig:
