@@ -29,7 +29,11 @@
 # measured: seed 2 stays near 10 however it is scored. Nor are the anchors the cause: the same
 # seeds with one best-of-10 k-means anchor set (seed 1's own set is within 2 px of it in every
 # shape) gave 27.70 / 8.59 / 14.26, seed 1 falling from 22.73 to 8.59; over all six runs Car
-# Moderate is 18.2 +- 8.4 (mean +- sd). Pedestrian (10 Moderate objects) and
+# Moderate is 18.2 +- 8.4 (mean +- sd). The pretraining's own Car Moderate on the synthetic
+# val frames predicts the run (Spearman 0.94 over those six). Measured and left out:
+# loop.ema_decay=0.99 (27.93 / 18.66 / 8.76, mean 18.45) and data.synthetic.pretrain_candidates=2
+# (no change: it chose each seed's own pretraining on seeds 0-2; seed 3's scored as low as 2's).
+# Pedestrian (10 Moderate objects) and
 # Cyclist (2) stay ~0. Zero-shot (the pretraining alone) 0.26 with flip + voting, 1.53 with the
 # scales (seed 0).
 # Ablation, seed 0, on the recipe before 2026-12-22's k-means fix (its anchors differ), Car
