@@ -169,7 +169,7 @@ def test_pretrain_candidates_start_the_run_from_the_best_on_synthetic_val(
     assert run.model.anchors == chosen.model.anchors
 
 
-def test_pretrain_candidates_need_a_pretraining(tiny_config) -> None:
+def test_pretrain_candidates_need_a_pretraining() -> None:
     from roadsight.core.errors import ConfigError
     from roadsight.detect.config import check_detect_config
 
