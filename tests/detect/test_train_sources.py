@@ -107,7 +107,8 @@ def test_a_pretraining_is_cached_under_its_anchors_and_not_reused_for_others(
                     "height: 96, share: 0.5, pretrain_steps: 1}"])
     _, first = train(config, [tiny_kitti], tmp_path / "a", progress=False)
     train(config, [tiny_kitti], tmp_path / "b", progress=False)
-    assert len(list((tmp_path / "cache").glob("pretrain-*"))) == 1  # reused by the same run
+    folders = [p for p in (tmp_path / "cache").glob("pretrain-*") if p.is_dir()]  # not locks
+    assert len(folders) == 1  # reused by the same run
     # A k-means that finds other shapes for the same labels (as a change to it would) must
     # pretrain anew: a pretraining learnt on the old anchors does not fit the new ones.
     monkeypatch.setattr(train_module, "anchors_kmeans",
@@ -180,3 +181,44 @@ def test_pretrain_candidates_need_a_pretraining() -> None:
     with pytest.raises(ConfigError, match="pretrain_candidates: 0 is out of range"):
         check_detect_config(apply_overrides(
             DetectConfig(), ["data.synthetic={pretrain_steps: 5, pretrain_candidates: 0}"]))
+
+
+def test_a_second_run_waits_for_the_pretraining_another_is_training_and_reuses_it(
+        tiny_config, tmp_path, monkeypatch, capsys) -> None:
+    import threading
+    import time
+
+    from filelock import FileLock
+
+    import roadsight.detect.train as train_module
+    from roadsight.detect.pretrain import pretrained_checkpoint, pretraining_folder
+
+    monkeypatch.setenv("ROADSIGHT_CACHE", str(tmp_path / "cache"))
+    config = apply_overrides(dataclasses.replace(DetectConfig(), model=tiny_config()), [
+        *TINY_RUN, "data.synthetic={frames: 3, seed: 1, randomize: 1, width: 192, height: 96, "
+                   "share: 0.5, pretrain_steps: 1}"])
+
+    def no_train(*args, **kwargs):
+        raise AssertionError("trained the pretraining another run is training")
+
+    monkeypatch.setattr(train_module, "train", no_train)
+    folder = pretraining_folder(config)
+    folder.parent.mkdir(parents=True)
+    other_run = FileLock(folder.with_name(folder.name + ".lock"))
+    other_run.acquire()  # another run is training this pretraining
+    result: list = []
+    waiter = threading.Thread(target=lambda: result.append(pretrained_checkpoint(config)))
+    waiter.start()
+    printed = ""
+    deadline = time.monotonic() + 60
+    while "waiting for another run's" not in printed and waiter.is_alive():
+        assert time.monotonic() < deadline, printed
+        time.sleep(0.05)
+        printed += capsys.readouterr().out
+    assert waiter.is_alive(), "did not wait for the other run"
+    (folder / "checkpoints").mkdir(parents=True)  # the other run finishes and lets go
+    (folder / "checkpoints" / "last.pt").write_bytes(b"weights")
+    (folder / "done").write_text("done\n")
+    other_run.release()
+    waiter.join(60)
+    assert result == [folder / "checkpoints" / "last.pt"]

@@ -27,7 +27,8 @@ from __future__ import annotations
 
 import hashlib
 import shutil
-from collections.abc import Sequence
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
 from dataclasses import replace
 from pathlib import Path
 
@@ -64,17 +65,46 @@ def pretrained_checkpoint(config: DetectConfig, device: str = "cpu", progress: b
     last, done = folder / "checkpoints" / "last.pt", folder / "done"
     if done.exists():
         return last
-    resume = last.exists()
-    if not resume:
-        shutil.rmtree(folder, ignore_errors=True)
-    if progress:
-        print(f"synthetic pretraining, {spec.pretrain_steps} steps, into {folder} (once)",
-              flush=True)
-    root = synthetic_root(spec, progress)
-    train(pretrain_config(config), [root], folder, resume=resume, device=device,
-          progress=progress)
-    atomic_write_text(done, f"{last}\n")
+    with _training_lock(folder, progress):
+        if done.exists():  # another run trained it while this one waited
+            return last
+        resume = last.exists()
+        if not resume:
+            shutil.rmtree(folder, ignore_errors=True)
+        if progress:
+            print(f"synthetic pretraining, {spec.pretrain_steps} steps, into {folder} (once)",
+                  flush=True)
+        root = synthetic_root(spec, progress)
+        train(pretrain_config(config), [root], folder, resume=resume, device=device,
+              progress=progress)
+        atomic_write_text(done, f"{last}\n")
     return last
+
+
+@contextmanager
+def _training_lock(folder: Path, progress: bool) -> Iterator[None]:
+    """Hold the lock of ``folder``'s pretraining while this process trains it.
+
+    Why: runs of one preset started together (the seeds of a study, a user's two terminals,
+    ``pretrain_candidates`` whose seed sets overlap) need the same pretraining; without a lock
+    both would train into one folder and interleave their checkpoints. The second waits and
+    then takes the first's. ``filelock`` (torch's own dependency) because it releases the lock
+    when its holder dies, so a killed run leaves no stale lock, only a checkpoint to resume.
+    """
+    from filelock import FileLock, Timeout
+
+    folder.parent.mkdir(parents=True, exist_ok=True)
+    lock = FileLock(folder.with_name(folder.name + ".lock"))
+    try:
+        lock.acquire(timeout=0)
+    except Timeout:
+        if progress:
+            print(f"waiting for another run's synthetic pretraining into {folder}", flush=True)
+        lock.acquire()
+    try:
+        yield
+    finally:
+        lock.release()
 
 
 def _pretrain_in_worker(config: DetectConfig, device: str, threads: int) -> Path:
