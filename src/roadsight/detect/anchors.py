@@ -40,9 +40,10 @@ def anchors_kmeans(wh: np.ndarray, k: int, metric: str = "iou", seed: int = 0,
     ``restarts`` > 1 keeps the best of that many runs (seeds ``seed``, ``seed + 1``, ...) by the
     k-means objective (mean distance of each box to its centroid), as scikit-learn's
     ``n_init``: one start lands in a local optimum that depends on its seed. Training keeps one
-    start with the run's seed: on kitti-fewshot-cpu the best-of-10 anchors (mean best IoU 0.762
-    on the synthetic labels, against 0.749 / 0.761 / 0.743 for seeds 0 / 1 / 2) did not make a
-    better detector (Car Moderate out of fold 27.70 / 8.59 / 14.26 against 26.11 / 22.73 / 9.89).
+    start with the run's seed: on kitti-fewshot-cpu (then with warm-up 20) the best-of-10
+    anchors (mean best IoU 0.762 on the synthetic labels, against 0.749 / 0.761 / 0.743 for
+    seeds 0 / 1 / 2) did not make a better detector (Car Moderate out of fold
+    27.70 / 8.59 / 14.26 against 26.11 / 22.73 / 9.89).
     """
     wh = np.asarray(wh, dtype=np.float64).reshape(-1, 2)
     # A box without area (a label clipped to a line at the image edge) is no anchor shape,
