@@ -85,9 +85,9 @@ def pretrained_checkpoint(config: DetectConfig, device: str = "cpu", progress: b
 def _training_lock(folder: Path, progress: bool) -> Iterator[None]:
     """Hold the lock of ``folder``'s pretraining while this process trains it.
 
-    Why: runs of one preset started together (the seeds of a study, a user's two terminals,
-    ``pretrain_candidates`` whose seed sets overlap) need the same pretraining; without a lock
-    both would train into one folder and interleave their checkpoints. The second waits and
+    Why: runs started together can need the same pretraining (one preset and seed in two
+    terminals; two seeds whose ``pretrain_candidates`` sets overlap); without a lock both
+    would train into one folder and interleave their checkpoints. The second waits and
     then takes the first's. ``filelock`` (torch's own dependency) because it releases the lock
     when its holder dies, so a killed run leaves no stale lock, only a checkpoint to resume.
     """
