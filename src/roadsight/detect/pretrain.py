@@ -15,12 +15,13 @@ interrupted pretraining resumes exactly (core.trainer) the next time it is neede
 
 ``data.synthetic.pretrain_candidates`` > 1 trains several pretrainings that differ only in
 their seed and lets the run start from the one that scores best on the synthetic val frames
-(``train.pretraining_of``). Why: 600 steps from scratch land anywhere between Car Moderate 9 and
-41 on their own world depending on the seed, the fine-tuned detector's real result follows
-(Spearman 0.94 over six ``kitti-fewshot-cpu`` runs), and choosing by synthetic frames needs no
-real label. On CPU the candidates train side by side, one process each with this process's
-threads shared out: the small network uses a second thread poorly, so two one-thread
-pretrainings take about the wall time of one two-thread one.
+(``train.pretraining_of``). Why: 600 steps from scratch at lr 0.002 landed anywhere between Car
+Moderate 9 and 41 on their own world depending on the seed, the fine-tuned detector's real
+result follows (Spearman 0.94 over six ``kitti-fewshot-cpu`` runs), and choosing by synthetic
+frames needs no real label (the preset's lr 0.001 narrowed the spread to 46-59). On CPU the
+candidates train side by side, one process each with this process's threads shared out: the
+small network uses a second thread poorly, so two one-thread pretrainings take about the wall
+time of one two-thread one.
 """
 
 from __future__ import annotations

@@ -14,28 +14,28 @@
 # --data shared/data/kitti_object_val --out OUT`: each root held out once, the fold trained on
 # the other's 20 frames predicts it, both roots' out-of-fold result files scored in ONE KITTI
 # evaluation (objects per cell Car 31/62/72); one thread per run, two runs sharing 2 cores.
-# This file's recipe (2026-12-24, warm-up 100 steps), four seeds (each its own pretraining and
-# k-means anchors), each seed's fold checkpoints scored three ways, Car AP|R40 Moderate, next
-# to the same recipe on the real frames alone from scratch (data.synthetic=null, ten views):
-#                NMS only   + flip + voting 0.5   + five scales (this file)   real only
-#   seed 0        23.50          28.96                  34.82                   15.20
-#   seed 1         8.87          14.31                  17.26                   20.63
-#   seed 2        14.31          13.60                  21.94                   11.75
-#   seed 3        13.44          19.36                  24.74                   10.45
-#   mean          15.03          19.06                  24.69                   14.51
-# Why warm-up 100 (it was 20): from scratch at the peak lr 0.002 some pretrainings blew up
-# right after a 20-step warm-up (seed 3: mean loss 34 over steps 51-100, vs 12-14 for the
-# others). The pretraining's own Car Moderate on the synthetic val frames (no real label) went
-# from 30.53 / 22.78 / 8.95 / 9.34 to 41.65 / 14.17 / 14.08 / 24.61 for seeds 0-3, and the
-# fine-tuned real result, seeds 0-2, from 26.11 / 22.73 / 9.89 (mean 19.58; NMS only 12.70,
-# flip + voting 16.13) to the 34.82 / 17.26 / 21.94 above (mean 24.67): better on two seeds,
-# worse on seed 1, whose pretraining got worse.
+# This file's recipe (2026-12-24: peak lr 0.001, warm-up 100 steps), four seeds (each its own
+# pretraining and k-means anchors), each seed's fold checkpoints scored three ways, Car AP|R40
+# Moderate, next to the recipe before (lr 0.002, warm-up 100) and to the real frames alone
+# from scratch (data.synthetic=null, lr 0.002, warm-up 100), both ten views:
+#                NMS only   + flip + voting 0.5   + five scales (this file)   lr 0.002   real only
+#   seed 0        28.64          30.24                  33.71                 34.82       15.20
+#   seed 1        15.00          25.77                  35.68                 17.26       20.63
+#   seed 2        19.38          22.92                  26.82                 21.94       11.75
+#   seed 3        13.36          23.10                  23.98                 24.74       10.45
+#   mean          19.09          25.51                  30.05                 24.69       14.51
+# Why lr 0.001 and warm-up 100: the fine-tuned real result follows how well the synthetic
+# pretraining learnt its own world, and at lr 0.002 that was a lottery over seeds (with a
+# 20-step warm-up seed 3 blew up, mean loss 34 over steps 51-100). The pretraining's Car
+# Moderate on the synthetic val frames (no real label), seeds 0-3: 30.53 / 22.78 / 8.95 / 9.34
+# with lr 0.002 and warm-up 20 (real result, seeds 0-2, 26.11 / 22.73 / 9.89, mean 19.58),
+# 41.65 / 14.17 / 14.08 / 24.61 with warm-up 100, 56.40 / 58.52 / 50.43 / 45.52 with lr 0.001.
 # The views help because the error is localisation, not recall: out of fold nearly every
 # Moderate car has a box at IoU 0.5, only about a third at the 0.7 that Car is scored at, and
 # voting over ten views (five scales, each mirrored) averages that scatter. They cost ten passes
 # of the network per frame (~10x the time of one); `model.postprocess.test_time_scales=[1.0]`
 # and `test_time_flip=false` give the single pass back. Seeds matter more than any recipe step
-# measured (17 to 35 above; with warm-up 20 seed 2 stayed near 10 however it was scored), and
+# measured at lr 0.002 (with warm-up 20 seed 2 stayed near 10 however it was scored), and
 # they act through the pretraining. Nor are the anchors the cause: the same
 # seeds with one best-of-10 k-means anchor set (seed 1's own set is within 2 px of it in every
 # shape) gave 27.70 / 8.59 / 14.26, seed 1 falling from 22.73 to 8.59; over all six runs Car
@@ -46,7 +46,7 @@
 # (no change: it chose each seed's own pretraining on seeds 0-2; seed 3's scored as low as 2's).
 # Pedestrian (10 Moderate objects) and
 # Cyclist (2) stay ~0. Zero-shot (the pretraining alone, ten views, all 40 frames) Car
-# Moderate 0.13 / 0.12 / 0.18 / 0.21 for seeds 0-3 (warm-up 20, seed 0: 1.53).
+# Moderate 0.08 / 1.77 for seeds 0 / 1 (lr 0.002, warm-up 100: 0.13 / 0.12 / 0.18 / 0.21).
 # Ablation, seed 0, on the recipe before 2026-12-22's k-means fix (its anchors differ) and
 # with warm-up 20, Car E / M / H, NMS only -> + flip + voting:
 #   this recipe                           22.18 / 20.71 / 18.53 -> 27.12 / 28.49 / 24.96
@@ -85,7 +85,7 @@ data:
 optim:
   name: adamw
   schedule: cosine
-  lr: 0.002
+  lr: 0.001
   weight_decay: 0.01
   batch_size: 8
   warmup_steps: 100
