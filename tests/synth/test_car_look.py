@@ -62,6 +62,6 @@ def test_a_preset_caches_detailed_cars_apart_and_plain_ones_where_they_were() ->
     from roadsight.detect.synthetic_cache import cache_key
 
     plain = SyntheticData(frames=300, randomize=3)
-    assert cache_key(plain) == "synth-object-r1-300f-seed0-rand3-624x188"
+    assert cache_key(plain) == "synth-object-r2-300f-seed0-rand3-624x188"
     assert cache_key(SyntheticData(frames=300, randomize=3, car_look="detailed")) == (
-        "synth-object-r1-300f-seed0-rand3-624x188-cars-detailed")
+        "synth-object-r2-300f-seed0-rand3-624x188-cars-detailed")

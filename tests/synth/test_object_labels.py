@@ -7,7 +7,7 @@ import pytest
 
 from roadsight.formats.kitti_object import ObjectLabels
 from roadsight.formats.kitti_object_stats import _summarize
-from roadsight.synth.camera import Camera
+from roadsight.synth.camera import KITTI_HEIGHT, KITTI_WIDTH, Camera
 from roadsight.synth.labels import LabelRules, frame_labels, occlusion_level, truncation
 from roadsight.synth.object_set import object_frame, object_scene
 from roadsight.synth.scene import Scene
@@ -76,6 +76,23 @@ def test_small_and_far_objects_become_dontcare_regions():
             assert obj.box[3] - obj.box[1] >= rules.min_height
             assert np.linalg.norm(obj.location) <= rules.max_distance + 0.01
     assert n_dontcare >= 8
+
+
+def test_label_thresholds_are_kitti_pixels_at_any_render_size():
+    """A half-size frame labels the cars a KITTI-sized one does, down to 20 px of KITTI's."""
+    half = Camera.kitti(KITTI_WIDTH // 2, KITTI_HEIGHT // 2)
+    full_rules, rules = LabelRules(), LabelRules().for_camera(half)
+    assert rules.min_height == pytest.approx(full_rules.min_height * half.height / KITTI_HEIGHT)
+    assert rules.min_visible_pixels == 3
+    small = 0
+    for index in range(8):
+        scene, pose, s = object_scene(14, index)
+        frame, drawn = scene.render(half, pose, s, np.random.default_rng(0), image=False)
+        for obj in frame_labels(frame.raster, drawn, scene, half, pose)[0]:
+            height = obj.box[3] - obj.box[1]
+            assert height >= rules.min_height
+            small += height < full_rules.min_height  # DontCare if the rule ignored the size
+    assert small >= 3
 
 
 def test_labels_follow_kitti_geometry_conventions():

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from roadsight.detect.config import SyntheticData
 
-RENDERER_TAG = "r1"
+RENDERER_TAG = "r2"  # r2: label thresholds in KITTI pixels at any render size
 
 
 def cache_root() -> Path:

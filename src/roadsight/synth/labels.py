@@ -9,16 +9,21 @@
 - Objects under ``min_height`` px or farther than ``max_distance`` m, and members of a dense
   crowd, become DontCare regions; touching DontCare regions merge into one.
 - Objects with almost nothing visible are left out (nobody could have labelled them).
+- The pixel thresholds are KITTI's full-resolution pixels, scaled to the rendered image's
+  height: an annotator labels what they see in a 375-row frame, so a frame rendered at half
+  KITTI's size labels the same objects. Unscaled, a 188-row frame turned every car under 40 px
+  of KITTI's (farther than ~27 m) into DontCare, and a detector pretrained on it never learnt
+  the 25-40 px cars that KITTI's Moderate scores.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 
 import numpy as np
 
 from roadsight.formats.kitti_object import ObjectLabels
-from roadsight.synth.camera import Camera
+from roadsight.synth.camera import KITTI_HEIGHT, Camera
 from roadsight.synth.raster import Raster
 from roadsight.synth.road import CameraPose, wrap_angle
 from roadsight.synth.scene import Agent, Scene
@@ -28,10 +33,16 @@ from roadsight.synth.scene import Agent, Scene
 class LabelRules:
     """Thresholds that decide what gets a label (KITTI's annotation practice)."""
 
-    min_height: float = 20.0  # px: smaller objects become DontCare
+    min_height: float = 20.0  # px of a KITTI-sized frame: smaller objects become DontCare
     max_distance: float = 80.0  # m: farther objects become DontCare
-    min_visible_pixels: int = 12  # fewer visible pixels: not labelled at all
+    min_visible_pixels: int = 12  # of a KITTI-sized frame: fewer visible, not labelled at all
     min_visible_share: float = 0.08  # smaller visible share of its alone pixels: not labelled
+
+    def for_camera(self, camera: Camera) -> LabelRules:
+        """These rules in ``camera``'s pixels (heights scale with its rows, areas squared)."""
+        scale = camera.height / KITTI_HEIGHT
+        return replace(self, min_height=self.min_height * scale,
+                       min_visible_pixels=max(1, round(self.min_visible_pixels * scale ** 2)))
 
 
 @dataclass
@@ -88,7 +99,7 @@ def frame_labels(raster: Raster, agents: list[Agent], scene: Scene, camera: Came
                  pose: CameraPose, rules: LabelRules | None = None
                  ) -> tuple[list[LabelledObject], list[tuple[float, float, float, float]]]:
     """Labelled objects and DontCare boxes of one rendered frame (layer i = agents[i])."""
-    rules = rules or LabelRules()
+    rules = (rules or LabelRules()).for_camera(camera)
     objects: list[LabelledObject] = []
     dontcare: list[tuple[float, float, float, float]] = []
     crowds: dict[int, list[tuple[float, float, float, float]]] = {}
