@@ -5,7 +5,10 @@
 # Measured on that data (210 train / 90 val frames; val objects per cell E/M/H: Car 34/85/104,
 # Pedestrian 15/44/54, Cyclist 8/15/15), `roadsight detect train --config synth-cpu-10m
 # --data DIR --seed S` then `roadsight detect val --split val`, AP|R40 Moderate, one thread
-# per run (2 runs sharing the 2 cores), on 2026-12-21:
+# per run (2 runs sharing the 2 cores), on 2026-12-21, on frames rendered before 2026-12-24's
+# label fix (renderer r1: at 624x188 every object under 20 px was DontCare, i.e. under 40 px of
+# KITTI's; now the threshold is 20 px of KITTI's, so the same command labels more, smaller,
+# objects and these numbers are not re-measured):
 #   the old recipe (fire11 only, SSD hard-negative mining, 1 positive anchor per thin object):
 #   seed 0 Car 46.0, Pedestrian 0.03 (1 of 44 found), Cyclist never detected. On training
 #   frames it gave a pedestrian's best anchor P(Pedestrian) 0.05 and P(background) 0.93, the

@@ -4,7 +4,8 @@
 # on 3.3x the frames, at the demo's half KITTI resolution (624x192).
 # Data: `roadsight data synth object --out DIR --frames 1000 --width 624 --height 188 --seed 0`
 # (700 train / 300 val frames with the default 70/30 split; ~1.7 min to render on one core).
-# Measured on 2026-12-22 on an AMD EPYC host without AVX-512/AMX (fp32, NHWC weights):
+# Measured on 2026-12-22 on an AMD EPYC host without AVX-512/AMX (fp32, NHWC weights), on
+# frames rendered before 2026-12-24's label fix (synth-cpu-10m.yaml says what it changed):
 # `roadsight detect train --config synth-cpu-2h --data DIR --seed 0` with OMP_NUM_THREADS=1,
 # the other core busy with another job: 92.5 min for 3000 steps of batch 8 (~1.85 s a step),
 # then `roadsight detect val --split val` on the 300 val frames, AP|R40 (AP|R11) E / M / H,
