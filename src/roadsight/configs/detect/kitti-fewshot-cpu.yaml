@@ -14,22 +14,26 @@
 # --data shared/data/kitti_object_val --out OUT`: each root held out once, the fold trained on
 # the other's 20 frames predicts it, both roots' out-of-fold result files scored in ONE KITTI
 # evaluation (objects per cell Car 31/62/72); one thread per run, two runs sharing 2 cores.
-# This file's recipe (2026-12-24: peak lr 0.001, warm-up 100 steps), four seeds (each its own
-# pretraining and k-means anchors), each seed's fold checkpoints scored three ways, Car AP|R40
-# Moderate, next to the recipe before (lr 0.002, warm-up 100) and to the real frames alone
-# from scratch (data.synthetic=null, lr 0.002, warm-up 100), both ten views:
-#                NMS only   + flip + voting 0.5   + five scales (this file)   lr 0.002   real only
-#   seed 0        28.64          30.24                  33.71                 34.82       15.20
-#   seed 1        15.00          25.77                  35.68                 17.26       20.63
-#   seed 2        19.38          22.92                  26.82                 21.94       11.75
-#   seed 3        13.36          23.10                  23.98                 24.74       10.45
-#   mean          19.09          25.51                  30.05                 24.69       14.51
+# This file's recipe (2026-12-24: peak lr 0.001, warm-up 100 steps, renderer r2's frames), four
+# seeds (each its own pretraining and k-means anchors), each seed's fold checkpoints scored
+# three ways, Car AP|R40 Moderate, next to the same recipe on renderer r1's frames (whose labels
+# made every car under 40 px of KITTI's DontCare at 624x188), to the recipe before (lr 0.002,
+# warm-up 100, r1) and to the real frames alone from scratch (data.synthetic=null, lr 0.001),
+# all ten views:
+#                NMS only   + flip + voting 0.5   + five scales (this file)   r1     lr 0.002   real only
+#   seed 0        13.57          27.75                  32.85                33.71    34.82      18.06
+#   seed 1        19.95          26.92                  37.59                35.68    17.26      14.70
+#   seed 2        12.36          21.27                  23.40                26.82    21.94      14.95
+#   seed 3        14.88          19.28                  23.81                23.98    24.74      12.72
+#   mean          15.19          23.81                  29.41                30.05    24.69      15.11
+# r2 against r1: -0.64 on the mean (-3.42 to +1.91 per seed), inside the seeds' spread (23-38).
 # Why lr 0.001 and warm-up 100: the fine-tuned real result follows how well the synthetic
 # pretraining learnt its own world, and at lr 0.002 that was a lottery over seeds (with a
 # 20-step warm-up seed 3 blew up, mean loss 34 over steps 51-100). The pretraining's Car
 # Moderate on the synthetic val frames (no real label), seeds 0-3: 30.53 / 22.78 / 8.95 / 9.34
 # with lr 0.002 and warm-up 20 (real result, seeds 0-2, 26.11 / 22.73 / 9.89, mean 19.58),
-# 41.65 / 14.17 / 14.08 / 24.61 with warm-up 100, 56.40 / 58.52 / 50.43 / 45.52 with lr 0.001.
+# 41.65 / 14.17 / 14.08 / 24.61 with warm-up 100, 56.40 / 58.52 / 50.43 / 45.52 with lr 0.001
+# (r1's frames; r2's val frames hold the small cars too: 44.53 / 55.07 / 46.96 / 46.82).
 # The views help because the error is localisation, not recall: out of fold nearly every
 # Moderate car has a box at IoU 0.5, only about a third at the 0.7 that Car is scored at, and
 # voting over ten views (five scales, each mirrored) averages that scatter. They cost ten passes
@@ -46,7 +50,8 @@
 # (no change: it chose each seed's own pretraining on seeds 0-2; seed 3's scored as low as 2's).
 # Pedestrian (10 Moderate objects) and
 # Cyclist (2) stay ~0. Zero-shot (the pretraining alone, ten views, all 40 frames) Car
-# Moderate 0.08 / 1.77 for seeds 0 / 1 (lr 0.002, warm-up 100: 0.13 / 0.12 / 0.18 / 0.21).
+# Moderate 0.19 / 0.68 / 2.00 / 0.24 for seeds 0-3 (r1's frames: 0.08 / 1.77 for seeds 0 / 1;
+# lr 0.002, warm-up 100: 0.13 / 0.12 / 0.18 / 0.21).
 # Ablation, seed 0, on the recipe before 2026-12-22's k-means fix (its anchors differ) and
 # with warm-up 20, Car E / M / H, NMS only -> + flip + voting:
 #   this recipe                           22.18 / 20.71 / 18.53 -> 27.12 / 28.49 / 24.96
