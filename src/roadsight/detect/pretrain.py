@@ -19,10 +19,9 @@ their seed and lets the run start from the one that scores best on the synthetic
 Moderate 9 and 41 on their own world depending on the seed, the fine-tuned detector's real
 result follows (Spearman 0.94 over six ``kitti-fewshot-cpu`` runs), and choosing by synthetic
 frames needs no real label (the preset's lr 0.001 narrowed the spread to 46-59 on renderer
-r1's frames, 45-55 on r2's). On CPU the
-candidates train side by side, one process each with this process's threads shared out: the
-small network uses a second thread poorly, so two one-thread pretrainings take about the wall
-time of one two-thread one.
+r1's frames, 45-55 on r2's). On CPU the candidates train side by side, one process each with
+this process's threads shared out: the small network uses a second thread poorly, so two
+one-thread pretrainings take about the wall time of one two-thread one.
 """
 
 from __future__ import annotations
