@@ -52,6 +52,13 @@
 # Cyclist (2) stay ~0. Zero-shot (the pretraining alone, ten views, all 40 frames) Car
 # Moderate 0.19 / 0.68 / 2.00 / 0.24 for seeds 0-3 (r1's frames: 0.08 / 1.77 for seeds 0 / 1;
 # lr 0.002, warm-up 100: 0.13 / 0.12 / 0.18 / 0.21).
+# Measured on r2 and left out, ten views: the detailed car look (data.synthetic.car_look=
+# detailed) lifts zero-shot to 2.93 / 5.45 / 5.14 (seeds 0-2) but fine-tuned it gives 25.01 /
+# 22.52 / 22.22 (this file: 32.85 / 37.59 / 23.40). Labelling synthetic boxes as KITTI does,
+# the image box of the projected 3D box (the 40 real frames' car boxes are that to within 1 %;
+# the synthetic silhouette boxes are 0.93 x 0.90 of it), fixed the zero-shot boxes' height
+# (median ratio to the real box 0.86 -> 1.03) but gave 20.36 / 28.44 fine-tuned on seeds
+# 0 / 1 and zero-shot 0.17 / 1.09, so the labels stay silhouettes.
 # Ablation, seed 0, on the recipe before 2026-12-22's k-means fix (its anchors differ) and
 # with warm-up 20, Car E / M / H, NMS only -> + flip + voting:
 #   this recipe                           22.18 / 20.71 / 18.53 -> 27.12 / 28.49 / 24.96
