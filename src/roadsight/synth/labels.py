@@ -5,7 +5,7 @@
   inclusive, so KITTI's ``y2 - y1`` height is one less than the rows covered. KITTI's own car
   boxes are the image box of the projected 3D box (to within 1 % on the 40 real frames in
   ``shared/data``), which a car's tapered cabin does not fill: the silhouette box is about
-  0.93 x 0.90 of it. Labelling that way was measured (2026-12-24, ``kitti-fewshot-cpu``):
+  0.95 x 0.90 of it. Labelling that way was measured (2026-12-24, ``kitti-fewshot-cpu``):
   zero-shot boxes got the real boxes' height, but fine-tuned out of fold Car Moderate fell
   from 32.85 / 37.59 to 20.36 / 28.44 (seeds 0 / 1), so the silhouette stays.
 - Truncation is the share of the unclipped box (projected corners of its faces, before

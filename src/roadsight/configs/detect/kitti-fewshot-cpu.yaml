@@ -56,9 +56,11 @@
 # detailed) lifts zero-shot to 2.93 / 5.45 / 5.14 (seeds 0-2) but fine-tuned it gives 25.01 /
 # 22.52 / 22.22 (this file: 32.85 / 37.59 / 23.40). Labelling synthetic boxes as KITTI does,
 # the image box of the projected 3D box (the 40 real frames' car boxes are that to within 1 %;
-# the synthetic silhouette boxes are 0.93 x 0.90 of it), fixed the zero-shot boxes' height
+# the synthetic silhouette boxes are 0.95 x 0.90 of it), fixed the zero-shot boxes' height
 # (median ratio to the real box 0.86 -> 1.03) but gave 20.36 / 28.44 fine-tuned on seeds
-# 0 / 1 and zero-shot 0.17 / 1.09, so the labels stay silhouettes.
+# 0 / 1 and zero-shot 0.17 / 1.09, so the labels stay silhouettes. Without copy-paste
+# (data.augment.copy_paste.prob=0): 33.55 / 30.64 / 29.45 / 27.18 (mean 30.21, this file
+# 29.41), inside the seeds' noise (per seed -7.0 to +6.1), so copy-paste stays.
 # Ablation, seed 0, on the recipe before 2026-12-22's k-means fix (its anchors differ) and
 # with warm-up 20, Car E / M / H, NMS only -> + flip + voting:
 #   this recipe                           22.18 / 20.71 / 18.53 -> 27.12 / 28.49 / 24.96
