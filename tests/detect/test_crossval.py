@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import shutil
+import statistics
 from pathlib import Path
 
 import numpy as np
@@ -191,3 +192,78 @@ def test_an_interrupted_fold_with_kmeans_anchors_continues_from_its_checkpoint(
     resumed = load_checkpoint(cv.folds[0]["model"])
     assert resumed["step"] == 2
     assert resumed["config"]["model"]["anchors"] == saved["config"]["model"]["anchors"]
+
+
+def _row(name: str, car_moderate: float, wall: float) -> dict:
+    """A ``cv.json`` row with one Car Moderate AP and one fold, the rest zero."""
+    counts = {c: {d: 1 for d in ("easy", "moderate", "hard")}
+              for c in ("Car", "Pedestrian", "Cyclist")}
+    cells = {"easy": {"ap_r40": 0.0}, "moderate": {"ap_r40": car_moderate},
+             "hard": {"ap_r40": 0.0}}
+    return {"name": name, "counts": counts, "folds": [{"train_wall_s": wall}],
+            "kitti": {"classes": {"Car": cells}}}
+
+
+def test_seed_summary_is_the_mean_and_sample_sd_of_every_cell() -> None:
+    from roadsight.detect.crossval import seed_summary
+
+    rows = [_row("s0", 20.0, 60.0), _row("s1", 30.0, 120.0), _row("s2", 40.0, 180.0)]
+    mean, sd = seed_summary(rows, "recipe")
+    assert mean["name"] == "recipe: mean of 3" and sd["name"] == "recipe: sd of 3"
+    assert mean["kitti"]["classes"]["Car"]["moderate"]["ap_r40"] == pytest.approx(30.0)
+    assert sd["kitti"]["classes"]["Car"]["moderate"]["ap_r40"] == pytest.approx(10.0)
+    assert mean["kitti"]["classes"]["Pedestrian"]["hard"]["ap_r40"] == 0.0
+    assert mean["folds"] == [{"train_wall_s": pytest.approx(120.0)}]
+    table = markdown_table([*rows, mean, sd])
+    assert "| recipe: mean of 3 | 0.00 / 30.00 / 0.00 |" in table
+    assert "| recipe: sd of 3 | 0.00 / 10.00 / 0.00 |" in table
+    # One run has a mean but no spread; runs on other frames are refused, not averaged.
+    assert [r["name"] for r in seed_summary(rows[:1], "one")] == ["one: mean of 1"]
+    other = _row("other", 50.0, 60.0)
+    other["counts"]["Car"]["moderate"] = 2
+    with pytest.raises(RoadsightError, match="other: scored on other frames"):
+        seed_summary([rows[0], other], "recipe")
+
+
+def test_seed_list_takes_ranges_and_refuses_repeats() -> None:
+    import click
+
+    from roadsight.cli.detect_cv import SeedList
+
+    assert SeedList().convert("0-2,7", None, None) == [0, 1, 2, 7]
+    assert SeedList().convert("5", None, None) == [5]
+    for bad, why in (("1,1", "names a seed twice"), ("a", "not a seed"),
+                     ("3-1", "ranges low-high"), ("0-1,1-2", "names a seed twice")):
+        with pytest.raises(click.BadParameter, match=why):
+            SeedList().convert(bad, None, None)
+
+
+def test_cli_seeds_run_the_whole_cross_validation_once_per_seed(tmp_path, two_roots,
+                                                                capsys) -> None:
+    from roadsight.cli.main import main
+    from roadsight.core.checkpoint import load_checkpoint
+
+    out = tmp_path / "cv"
+    tiny = ["model.input_size=[96,48]", "model.classes=[Car]", "model.backbone.weights=null",
+            "model.anchors=[[15,12],[25,18],[35,25]]", "data.synthetic=null", *TINY_RUN]
+    with pytest.raises(SystemExit) as stop:
+        main(["detect", "cv", "--config", "squeezenet-v1", "--data", str(two_roots[0]),
+              "--data", str(two_roots[1]), "--out", str(out), "--seeds", "3,5",
+              "--no-baseline", "--name", "tiny", *tiny])
+    assert stop.value.code == 0
+    rows = [json.loads((out / f"seed-{s}" / "cv.json").read_text()) for s in (3, 5)]
+    for seed, row in zip((3, 5), rows, strict=True):
+        assert row["name"] == f"tiny, seed {seed}"
+        assert [load_checkpoint(f["model"])["config"]["seed"] for f in row["folds"]] == [seed] * 2
+    table = (out / "table.md").read_text()
+    assert table in capsys.readouterr().out
+    mean = statistics.mean(r["kitti"]["classes"]["Car"]["moderate"]["ap_r40"] or 0.0
+                           for r in rows)
+    assert "| tiny: mean of 2 | " in table and f" / {mean:.2f} / " in table
+    assert "| tiny: sd of 2 | " in table
+    # cv-table rebuilds the same table from the saved runs.
+    with pytest.raises(SystemExit) as stop:
+        main(["detect", "cv-table", str(out / "seed-3"), str(out / "seed-5"), "--summary",
+              "tiny", "--out", str(tmp_path / "again.md")])
+    assert stop.value.code == 0
+    assert (tmp_path / "again.md").read_text() == table

@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from roadsight.cli.detect_cv import cv
+from roadsight.cli.detect_cv import cv, cv_table
 from roadsight.cli.model_check import CheckedGroup, needs_task
 from roadsight.cli.paths import OutputPath
 from roadsight.core.errors import RoadsightError
@@ -323,3 +323,4 @@ def export(model_path: str, fmt: str, out: str, opset: int, int8: bool, calib: s
 
 
 group.add_command(cv)
+group.add_command(cv_table)

@@ -1,4 +1,5 @@
-"""``roadsight detect cv``: a preset cross-validated over labelled roots, next to its baseline."""
+"""``roadsight detect cv``: a preset cross-validated over labelled roots, next to its baseline;
+``roadsight detect cv-table``: saved runs side by side, with their mean and spread."""
 
 from __future__ import annotations
 
@@ -9,6 +10,31 @@ import click
 from roadsight.cli.paths import OutputPath
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
+BASELINE = "real frames alone, from scratch"
+
+
+class SeedList(click.ParamType):
+    """``0,1,2,3``, ``0-3`` or a mix (``0-2,7``): distinct non-negative seeds, in order."""
+
+    name = "SEEDS"
+
+    def convert(self, value, param, ctx) -> list[int]:
+        if isinstance(value, list):
+            return value
+        seeds: list[int] = []
+        for part in str(value).split(","):
+            first, _, last = part.strip().partition("-")
+            try:
+                span = range(int(first), int(last or first) + 1)
+            except ValueError:
+                self.fail(f"{part.strip()!r} is not a seed or a range like 0-3", param, ctx)
+            if not span or int(first) < 0:
+                self.fail(f"{part.strip()!r}: seeds are non-negative, ranges low-high", param,
+                          ctx)
+            seeds += span
+        if len(set(seeds)) != len(seeds):
+            self.fail(f"{value!r} names a seed twice", param, ctx)
+        return seeds
 
 
 @click.command("cv", context_settings=CONTEXT)
@@ -27,29 +53,74 @@ CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
 @click.option("--baseline/--no-baseline", default=True, show_default=True,
               help="Also run the real-frames-alone-from-scratch baseline on the same folds "
                    "(data.synthetic=null, same steps) and print it next to the recipe.")
+@click.option("--seeds", type=SeedList(), default=None,
+              help="Run the whole cross-validation once per seed (e.g. 0-3 or 0,2,5) into "
+                   "OUT/seed-N/, and add each row's mean and standard deviation over the seeds "
+                   "to the table. Default: once, with the config's seed, into OUT.")
 @click.option("--name", default=None, help="Row name in the table (default: the preset's).")
 @click.option("--device", default="cpu", show_default=True, help="cpu, cuda, cuda:1 or auto.")
 @click.argument("overrides", nargs=-1)
 def cv(preset: str, data: tuple[str, ...], out: str, zero_shot: bool, baseline: bool,
-       name: str | None, device: str, overrides: tuple[str, ...]) -> None:
+       seeds: list[int] | None, name: str | None, device: str,
+       overrides: tuple[str, ...]) -> None:
     """Leave-one-root-out cross-validation, pooled into ONE KITTI evaluation; OVERRIDES are
     key=value config edits as for `detect train`."""
+    from dataclasses import replace
+
     from roadsight.core.atomic import atomic_write_text
     from roadsight.core.config import apply_overrides
     from roadsight.core.device import resolve_device
     from roadsight.detect.config import load_detect_config, preset_path
-    from roadsight.detect.crossval import baseline_config, crossval, fold_plan, markdown_table
+    from roadsight.detect.crossval import (
+        baseline_config,
+        crossval,
+        fold_plan,
+        markdown_table,
+        seed_summary,
+    )
 
     fold_plan(data)  # refuse bad roots before any training
     config = apply_overrides(load_detect_config(preset), list(overrides))
     device = str(resolve_device(device))
     label = name or preset_path(preset).stem + (" zero-shot" if zero_shot else "")
-    rows = [crossval(config, data, out, name=label, zero_shot=zero_shot, device=device)]
-    if baseline:
-        rows.append(crossval(baseline_config(config), data, Path(out) / "baseline",
-                             name="real frames alone, from scratch", device=device))
-    table = markdown_table([row.to_json_dict() for row in rows])
+    runs = ([(config, Path(out), label)] if seeds is None else
+            [(replace(config, seed=s), Path(out) / f"seed-{s}", f"{label}, seed {s}")
+             for s in seeds])
+    recipe, alone = [], []
+    for run_config, where, row_name in runs:
+        recipe.append(crossval(run_config, data, where, name=row_name, zero_shot=zero_shot,
+                               device=device))
+        if baseline:
+            alone.append(crossval(baseline_config(run_config), data, where / "baseline",
+                                  name=BASELINE + row_name[len(label):], device=device))
+    rows = [row.to_json_dict() for row in recipe]
+    base_rows = [row.to_json_dict() for row in alone]
+    if seeds is not None:
+        rows += seed_summary(rows, label)
+        base_rows += seed_summary(base_rows, BASELINE) if base_rows else []
+    table = markdown_table(rows + base_rows)
     atomic_write_text(Path(out) / "table.md", table + "\n")
-    click.echo(rows[0].result.table())
+    if seeds is None:
+        click.echo(recipe[0].result.table())
     click.echo(table)
-    click.echo(f"wrote {out}/cv.json, {out}/table.md")
+    saved = "cv.json" if seeds is None else "seed-N/cv.json"
+    click.echo(f"wrote {out}/{saved}, {out}/table.md")
+
+
+@click.command("cv-table", context_settings=CONTEXT)
+@click.argument("runs", nargs=-1, required=True, type=click.Path(exists=True))
+@click.option("--summary", default=None, metavar="NAME",
+              help="Add the runs' mean and standard deviation (every cell, each fold's time) "
+                   "as rows NAME: mean of N and NAME: sd of N. For one recipe over seeds.")
+@click.option("--out", default=None, type=OutputPath(dir_okay=False),
+              help="Also write the table to this Markdown file.")
+def cv_table(runs: tuple[str, ...], summary: str | None, out: str | None) -> None:
+    """The Markdown table of saved `detect cv` runs (RUNS: their OUT folders or cv.json
+    files), one row each; they must have been scored on the same frames."""
+    from roadsight.core.atomic import atomic_write_text
+    from roadsight.detect.crossval import table_of_files
+
+    table = table_of_files(runs, summary)
+    if out:
+        atomic_write_text(Path(out), table + "\n")
+    click.echo(table)

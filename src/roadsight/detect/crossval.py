@@ -16,6 +16,7 @@ alone (``data.synthetic.pretrain_steps``, cached): it never saw a real frame.
 from __future__ import annotations
 
 import json
+import statistics
 import time
 from collections.abc import Sequence
 from dataclasses import dataclass, replace
@@ -192,12 +193,49 @@ def markdown_table(rows: Sequence[dict]) -> str:
     return "\n".join(lines)
 
 
-def table_of_files(paths: Sequence[str | Path]) -> str:
-    """:func:`markdown_table` of saved ``cv.json`` files (or folders holding one)."""
+def seed_summary(rows: Sequence[dict], name: str) -> list[dict]:
+    """Rows in ``cv.json``'s shape holding the mean and, from two rows on, the sample standard
+    deviation over ``rows`` (one run per seed, same folds) of every AP|R40 cell and of each
+    fold's training time, for :func:`markdown_table`.
+
+    Why: on 40 real frames one seed is not a measurement. The same recipe on the same folds
+    gave Car Moderate 23.4 to 37.6 over four seeds, so a recipe is read as its mean with the
+    spread beside it, never as its best seed."""
+    if not rows:
+        raise RoadsightError("no runs to summarise")
+    counts = rows[0]["counts"]
+    for row in rows:
+        if row["counts"] != counts or len(row["folds"]) != len(rows[0]["folds"]):
+            raise RoadsightError(f"{row['name']}: scored on other frames or folds than "
+                                 f"{rows[0]['name']}")
+    stats = [("mean", statistics.mean)] + ([("sd", statistics.stdev)] if len(rows) > 1 else [])
+    out = []
+    for label, stat in stats:
+        classes = {c: {d: {"ap_r40": stat([_ap(r, c, d) for r in rows])} for d in DIFFICULTIES}
+                   for c in CLASSES}
+        folds = [{"train_wall_s": stat([r["folds"][k]["train_wall_s"] for r in rows])}
+                 for k in range(len(rows[0]["folds"]))]
+        out.append({"name": f"{name}: {label} of {len(rows)}", "counts": counts,
+                    "folds": folds, "kitti": {"classes": classes}})
+    return out
+
+
+def read_cv_files(paths: Sequence[str | Path]) -> list[dict]:
+    """Saved ``cv.json`` files (or folders holding one), in order."""
     rows = []
     for path in map(Path, paths):
         path = path / "cv.json" if path.is_dir() else path
         if not path.exists():
             raise RoadsightError(f"{path}: no cv.json (run `roadsight detect cv` first)")
-        rows.append(json.loads(path.read_text()))
-    return markdown_table(rows)
+        try:
+            rows.append(json.loads(path.read_text()))
+        except json.JSONDecodeError as err:
+            raise RoadsightError(f"{path}:{err.lineno}: not a cv.json ({err.msg})") from None
+    return rows
+
+
+def table_of_files(paths: Sequence[str | Path], summary: str | None = None) -> str:
+    """:func:`markdown_table` of saved ``cv.json`` files (or folders holding one); with
+    ``summary`` (a row name) followed by their :func:`seed_summary`."""
+    rows = read_cv_files(paths)
+    return markdown_table(rows + (seed_summary(rows, summary) if summary else []))
