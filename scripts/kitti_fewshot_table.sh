@@ -31,6 +31,5 @@ cv --out "$out/fine-tuned" --no-baseline --name "synthetic-pretrained, fine-tune
   data.synthetic.share=0 "$@"
 cv --out "$out/mixed" --no-baseline --name "mixed batches, no copy-paste" \
   data.augment.copy_paste.prob=0 "$@"
-python -c 'import sys; from roadsight.detect.crossval import table_of_files
-print(table_of_files(sys.argv[1:]))' "$out/zero-shot" "$out/preset/baseline" "$out/fine-tuned" \
-  "$out/mixed" "$out/preset" | tee "$out/table.md"
+"$roadsight" detect cv-table "$out/zero-shot" "$out/preset/baseline" "$out/fine-tuned" \
+  "$out/mixed" "$out/preset" --out "$out/table.md"
