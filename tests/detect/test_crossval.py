@@ -267,3 +267,12 @@ def test_cli_seeds_run_the_whole_cross_validation_once_per_seed(tmp_path, two_ro
               "tiny", "--out", str(tmp_path / "again.md")])
     assert stop.value.code == 0
     assert (tmp_path / "again.md").read_text() == table
+
+
+def test_cv_table_names_the_file_that_is_not_a_cv_json(tmp_path) -> None:
+    (tmp_path / "run").mkdir()
+    (tmp_path / "run" / "cv.json").write_text('{"name": "half written",\n')
+    with pytest.raises(RoadsightError, match=r"run/cv.json:2: not a cv.json"):
+        table_of_files([tmp_path / "run"])
+    with pytest.raises(RoadsightError, match=r"empty: no cv.json"):
+        table_of_files([tmp_path / "empty"])
