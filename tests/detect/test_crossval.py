@@ -255,6 +255,7 @@ def test_cli_seeds_run_the_whole_cross_validation_once_per_seed(tmp_path, two_ro
     for seed, row in zip((3, 5), rows, strict=True):
         assert row["name"] == f"tiny, seed {seed}"
         assert [load_checkpoint(f["model"])["config"]["seed"] for f in row["folds"]] == [seed] * 2
+        assert (out / f"seed-{seed}" / "plots" / "pr_car.png").stat().st_size > 0
     table = (out / "table.md").read_text()
     assert table in capsys.readouterr().out
     mean = statistics.mean(r["kitti"]["classes"]["Car"]["moderate"]["ap_r40"] or 0.0

@@ -46,7 +46,8 @@ class SeedList(click.ParamType):
                    "trained on the others predicts all its frames.")
 @click.option("--out", required=True, type=OutputPath(file_okay=False),
               help="Folder: OUT/fold-K/ runs, OUT/data/ the pooled out-of-fold result files, "
-                   "OUT/cv.json, OUT/table.md (and the same under OUT/baseline/).")
+                   "OUT/cv.json, OUT/table.md, OUT/plots/pr_CLASS.png (the pooled precision-"
+                   "recall curves), and the same under OUT/baseline/.")
 @click.option("--zero-shot", is_flag=True,
               help="Score the preset's synthetic pretraining alone on every frame (no real "
                    "frame trained on), instead of training folds.")
@@ -78,6 +79,7 @@ def cv(preset: str, data: tuple[str, ...], out: str, zero_shot: bool, baseline: 
         markdown_table,
         seed_summary,
     )
+    from roadsight.report.pr_curves import write_pr_curves
 
     fold_plan(data)  # refuse bad roots before any training
     config = apply_overrides(load_detect_config(preset), list(overrides))
@@ -90,9 +92,11 @@ def cv(preset: str, data: tuple[str, ...], out: str, zero_shot: bool, baseline: 
     for run_config, where, row_name in runs:
         recipe.append(crossval(run_config, data, where, name=row_name, zero_shot=zero_shot,
                                device=device))
+        write_pr_curves(recipe[-1].result, where / "plots")
         if baseline:
             alone.append(crossval(baseline_config(run_config), data, where / "baseline",
                                   name=BASELINE + row_name[len(label):], device=device))
+            write_pr_curves(alone[-1].result, where / "baseline" / "plots")
     rows = [row.to_json_dict() for row in recipe]
     base_rows = [row.to_json_dict() for row in alone]
     if seeds is not None:
