@@ -238,8 +238,8 @@ def test_seed_list_takes_ranges_and_refuses_repeats() -> None:
             SeedList().convert(bad, None, None)
 
 
-def test_cli_seeds_run_the_whole_cross_validation_once_per_seed(tmp_path, two_roots,
-                                                                capsys) -> None:
+def test_cli_seeds_run_the_whole_cross_validation_and_its_baseline_once_per_seed(
+        tmp_path, two_roots, capsys) -> None:
     from roadsight.cli.main import main
     from roadsight.core.checkpoint import load_checkpoint
 
@@ -249,7 +249,7 @@ def test_cli_seeds_run_the_whole_cross_validation_once_per_seed(tmp_path, two_ro
     with pytest.raises(SystemExit) as stop:
         main(["detect", "cv", "--config", "squeezenet-v1", "--data", str(two_roots[0]),
               "--data", str(two_roots[1]), "--out", str(out), "--seeds", "3,5",
-              "--no-baseline", "--name", "tiny", *tiny])
+              "--name", "tiny", *tiny])
     assert stop.value.code == 0
     rows = [json.loads((out / f"seed-{s}" / "cv.json").read_text()) for s in (3, 5)]
     for seed, row in zip((3, 5), rows, strict=True):
@@ -262,12 +262,22 @@ def test_cli_seeds_run_the_whole_cross_validation_once_per_seed(tmp_path, two_ro
                            for r in rows)
     assert "| tiny: mean of 2 | " in table and f" / {mean:.2f} / " in table
     assert "| tiny: sd of 2 | " in table
-    # cv-table rebuilds the same table from the saved runs.
+    # Each seed's baseline sits in its folder; their summary follows the recipe's.
+    assert json.loads((out / "seed-5" / "baseline" / "cv.json").read_text())["name"] == (
+        "real frames alone, from scratch, seed 5")
+    assert (out / "seed-5" / "baseline" / "plots" / "pr_car.png").exists()
+    lines = [line.split(" | ")[0] for line in table.splitlines()[2:]]
+    assert lines == ["| tiny, seed 3", "| tiny, seed 5", "| tiny: mean of 2", "| tiny: sd of 2",
+                     "| real frames alone, from scratch, seed 3",
+                     "| real frames alone, from scratch, seed 5",
+                     "| real frames alone, from scratch: mean of 2",
+                     "| real frames alone, from scratch: sd of 2"]
+    # cv-table rebuilds the recipe's rows from the saved runs.
     with pytest.raises(SystemExit) as stop:
         main(["detect", "cv-table", str(out / "seed-3"), str(out / "seed-5"), "--summary",
               "tiny", "--out", str(tmp_path / "again.md")])
     assert stop.value.code == 0
-    assert (tmp_path / "again.md").read_text() == table
+    assert (tmp_path / "again.md").read_text().splitlines() == table.splitlines()[:6]
 
 
 def test_cv_table_names_the_file_that_is_not_a_cv_json(tmp_path) -> None:

@@ -10,7 +10,6 @@ import click
 from roadsight.cli.paths import OutputPath
 
 CONTEXT = {"help_option_names": ["-h", "--help"], "max_content_width": 100}
-BASELINE = "real frames alone, from scratch"
 
 
 class SeedList(click.ParamType):
@@ -66,46 +65,19 @@ def cv(preset: str, data: tuple[str, ...], out: str, zero_shot: bool, baseline: 
        overrides: tuple[str, ...]) -> None:
     """Leave-one-root-out cross-validation, pooled into ONE KITTI evaluation; OVERRIDES are
     key=value config edits as for `detect train`."""
-    from dataclasses import replace
-
-    from roadsight.core.atomic import atomic_write_text
     from roadsight.core.config import apply_overrides
     from roadsight.core.device import resolve_device
     from roadsight.detect.config import load_detect_config, preset_path
-    from roadsight.detect.crossval import (
-        baseline_config,
-        crossval,
-        fold_plan,
-        markdown_table,
-        seed_summary,
-    )
-    from roadsight.report.pr_curves import write_pr_curves
+    from roadsight.detect.crossval import cross_validate, fold_plan
 
     fold_plan(data)  # refuse bad roots before any training
     config = apply_overrides(load_detect_config(preset), list(overrides))
-    device = str(resolve_device(device))
     label = name or preset_path(preset).stem + (" zero-shot" if zero_shot else "")
-    runs = ([(config, Path(out), label)] if seeds is None else
-            [(replace(config, seed=s), Path(out) / f"seed-{s}", f"{label}, seed {s}")
-             for s in seeds])
-    recipe, alone = [], []
-    for run_config, where, row_name in runs:
-        recipe.append(crossval(run_config, data, where, name=row_name, zero_shot=zero_shot,
-                               device=device))
-        write_pr_curves(recipe[-1].result, where / "plots")
-        if baseline:
-            alone.append(crossval(baseline_config(run_config), data, where / "baseline",
-                                  name=BASELINE + row_name[len(label):], device=device))
-            write_pr_curves(alone[-1].result, where / "baseline" / "plots")
-    rows = [row.to_json_dict() for row in recipe]
-    base_rows = [row.to_json_dict() for row in alone]
-    if seeds is not None:
-        rows += seed_summary(rows, label)
-        base_rows += seed_summary(base_rows, BASELINE) if base_rows else []
-    table = markdown_table(rows + base_rows)
-    atomic_write_text(Path(out) / "table.md", table + "\n")
+    results, table = cross_validate(config, data, out, name=label, seeds=seeds,
+                                    zero_shot=zero_shot, baseline=baseline,
+                                    device=str(resolve_device(device)))
     if seeds is None:
-        click.echo(recipe[0].result.table())
+        click.echo(results[0].result.table())
     click.echo(table)
     saved = "cv.json" if seeds is None else "seed-N/cv.json"
     click.echo(f"wrote {out}/{saved}, {out}/table.md")

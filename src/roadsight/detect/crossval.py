@@ -30,6 +30,8 @@ from roadsight.formats.kitti_object import KittiObjectRoot, ObjectLabels, read_l
 from roadsight.metrics.kitti_object_rules import DIFFICULTIES
 from roadsight.metrics.kitti_object_rules import EVALUATED_CLASSES as CLASSES
 
+BASELINE = "real frames alone, from scratch"  # the baseline's row name
+
 
 @dataclass
 class Fold:
@@ -168,6 +170,39 @@ def crossval(config: DetectConfig, roots: Sequence[str | Path], out: str | Path,
     cv = CrossValResult(name, result, object_counts(result), runs)
     atomic_write_text(out / "cv.json", json.dumps(cv.to_json_dict(), indent=1))
     return cv
+
+
+def cross_validate(config: DetectConfig, roots: Sequence[str | Path], out: str | Path, *,
+                   name: str, seeds: Sequence[int] | None = None, zero_shot: bool = False,
+                   baseline: bool = True, device: str = "cpu", progress: bool = True
+                   ) -> tuple[list[CrossValResult], str]:
+    """:func:`crossval` of ``config`` into ``out`` (or, with ``seeds``, once per seed into
+    ``out/seed-<s>/``), each with its :func:`baseline_config` row under ``baseline/`` and the
+    pooled precision-recall curves under ``plots/``; writes ``out/table.md``, the rows followed,
+    over seeds, by their :func:`seed_summary`. Returns the recipe's results and the table."""
+    from roadsight.report.pr_curves import write_pr_curves
+
+    out = Path(out)
+    runs = ([(config, out, name)] if seeds is None else
+            [(replace(config, seed=s), out / f"seed-{s}", f"{name}, seed {s}") for s in seeds])
+    recipe, alone = [], []
+    for run_config, where, row_name in runs:
+        recipe.append(crossval(run_config, roots, where, name=row_name, zero_shot=zero_shot,
+                               device=device, progress=progress))
+        write_pr_curves(recipe[-1].result, where / "plots")
+        if baseline:
+            alone.append(crossval(baseline_config(run_config), roots, where / "baseline",
+                                  name=BASELINE + row_name[len(name):], device=device,
+                                  progress=progress))
+            write_pr_curves(alone[-1].result, where / "baseline" / "plots")
+    rows = [row.to_json_dict() for row in recipe]
+    base_rows = [row.to_json_dict() for row in alone]
+    if seeds is not None:
+        rows += seed_summary(rows, name)
+        base_rows += seed_summary(base_rows, BASELINE) if base_rows else []
+    table = markdown_table(rows + base_rows)
+    atomic_write_text(out / "table.md", table + "\n")
+    return recipe, table
 
 
 def _ap(row: dict, cls: str, difficulty: str) -> float:
