@@ -100,11 +100,19 @@ def steering_command(out: Path, frames: int, seed: int, workers: int) -> None:
 
 @click.command("preview")
 @click.argument("root", type=click.Path(exists=True, file_okay=False, path_type=Path))
-@click.option("--out", type=OutputPath(dir_okay=False, path_type=Path, suffixes=(".png",)),
-              required=True, help="PNG file to write the contact sheet to.")
+@click.option("--out", type=OutputPath(dir_okay=False, path_type=Path,
+                                       suffixes=(".png", ".jpg", ".jpeg")),
+              required=True, help="PNG (or JPEG: .jpg) file to write the contact sheet to.")
 @click.option("--frames", type=_COUNT, default=12, show_default=True,
               help="Number of frames on the sheet, spread evenly over the data set.")
-def preview(root: Path, out: Path, frames: int) -> None:
+@click.option("--results", type=click.Path(exists=True, file_okay=False, path_type=Path),
+              default=None,
+              help="Folder of KITTI result files for ROOT's frames (e.g. `detect cv`'s OUT/data "
+                   "or `detect val --out`'s OUT/data): draw the detections, with their scores, "
+                   "over the labels in thin white. Object roots only.")
+@click.option("--min-score", type=click.FloatRange(0, 1), default=0.5, show_default=True,
+              help="With --results: draw only detections scoring at least this.")
+def preview(root: Path, out: Path, frames: int, results: Path | None, min_score: float) -> None:
     """Draw a contact sheet of ROOT: frames with boxes, or steering values.
 
     ROOT is a KITTI object root, a KITTI tracking root or a Udacity recording folder.
@@ -112,4 +120,4 @@ def preview(root: Path, out: Path, frames: int) -> None:
     """
     from roadsight.report.contact_sheet import contact_sheet
 
-    click.echo(f"wrote {contact_sheet(root, out, frames)}")
+    click.echo(f"wrote {contact_sheet(root, out, frames, results=results, min_score=min_score)}")

@@ -4,6 +4,10 @@ Works on the three layouts roadsight writes and reads: a KITTI object root (imag
 label_2), a KITTI tracking root (image_02/SSSS + label_02, boxes labelled with track ids) and a
 Udacity recording (driving_log.csv; the centre image with its steering value drawn as a bar).
 Boxes get one colour per class; DontCare regions are hatched, as they are regions, not objects.
+With a folder of KITTI result files (an object root's detections, e.g. ``detect cv``'s
+out-of-fold ``data/``), the detections at or above a score are drawn in their class colour with
+their score, over the ground truth in thin white, so what was found, missed or invented shows
+at a glance.
 """
 
 from __future__ import annotations
@@ -36,17 +40,21 @@ def _hatch(draw: ImageDraw.ImageDraw, box, colour, step: int = 6) -> None:
             draw.line([(c + ya, ya), (c + yb, yb)], fill=colour, width=1)
 
 
-def _draw_boxes(image: Image.Image, types, boxes, scale: float, tags=None) -> None:
+def _draw_boxes(image: Image.Image, types, boxes, scale: float, tags=None,
+                colour: tuple[int, int, int] | None = None, width: int = 2) -> None:
+    """Boxes in their class colour (or ``colour``), each tagged with its class (and ``tags``;
+    no text with ``colour``, which is for the ground truth under detections)."""
     draw = ImageDraw.Draw(image)
     for i, (kind, b) in enumerate(zip(types, boxes, strict=True)):
         box = [float(v) * scale for v in b]
-        colour = CLASS_COLOURS.get(str(kind), (255, 0, 255))
+        ink = colour or CLASS_COLOURS.get(str(kind), (255, 0, 255))
         if kind == "DontCare":
-            _hatch(draw, box, colour)
+            _hatch(draw, box, ink)
             continue
-        draw.rectangle(box, outline=colour, width=2)
-        label = str(kind) if tags is None else f"{kind} {tags[i]}"
-        draw.text((box[0] + 2, max(box[1] - 11, 0)), label, fill=colour)
+        draw.rectangle(box, outline=ink, width=width)
+        if colour is None:
+            label = str(kind) if tags is None else f"{kind} {tags[i]}"
+            draw.text((box[0] + 2, max(box[1] - 11, 0)), label, fill=ink)
 
 
 def _thumb(path: Path, width: int) -> tuple[Image.Image, float]:
@@ -55,8 +63,9 @@ def _thumb(path: Path, width: int) -> tuple[Image.Image, float]:
     return img.resize((width, max(1, round(img.height * scale))), Image.BILINEAR), scale
 
 
-def _object_tiles(root: Path, k: int, width: int) -> list[Image.Image]:
-    from roadsight.formats.kitti_object import KittiObjectRoot, read_labels
+def _object_tiles(root: Path, k: int, width: int, results: Path | None = None,
+                  min_score: float = 0.5) -> list[Image.Image]:
+    from roadsight.formats.kitti_object import KittiObjectRoot, read_labels, read_results
 
     kitti = KittiObjectRoot(root)
     ids = kitti.frame_ids()
@@ -64,9 +73,23 @@ def _object_tiles(root: Path, k: int, width: int) -> list[Image.Image]:
     for fid in _spread(ids, k):
         img, scale = _thumb(kitti.image_path(fid), width)
         labels = read_labels(kitti.label_path(fid)) if kitti.label_path(fid).exists() else None
-        if labels is not None:
-            _draw_boxes(img, labels.type, labels.bbox, scale)
-        ImageDraw.Draw(img).text((4, 4), fid, fill=(255, 255, 0))
+        title = fid
+        if results is None:
+            if labels is not None:
+                _draw_boxes(img, labels.type, labels.bbox, scale)
+        else:
+            path = results / f"{fid}.txt"
+            if not path.is_file():
+                raise RoadsightError(f"{path}: no result file for frame {fid} of {root}")
+            if labels is not None:
+                _draw_boxes(img, labels.type, labels.bbox, scale, colour=(255, 255, 255),
+                            width=1)
+            found = read_results(path)
+            keep = found.score >= min_score
+            _draw_boxes(img, found.type[keep], found.bbox[keep], scale,
+                        tags=[f"{v:.2f}" for v in found.score[keep]])
+            title = f"{fid}: {int(keep.sum())} detections >= {min_score:g}, labels white"
+        ImageDraw.Draw(img).text((4, 4), title, fill=(255, 255, 0))
         tiles.append(img)
     return tiles
 
@@ -135,12 +158,19 @@ def dataset_kind(root: Path) -> str:
 
 
 def contact_sheet(root: str | Path, out: str | Path, frames: int = 12,
-                  columns: int | None = None) -> Path:
-    """Draw ``frames`` frames of the data set at ``root`` into one PNG at ``out``."""
+                  columns: int | None = None, results: str | Path | None = None,
+                  min_score: float = 0.5) -> Path:
+    """Draw ``frames`` frames of the data set at ``root`` into one PNG (or JPEG, by the suffix)
+    at ``out``; with
+    ``results`` (a folder of KITTI result files, object roots only) their detections scoring
+    at least ``min_score`` over the labels."""
     root = Path(root)
     if frames < 1:
         raise RoadsightError(f"--frames must be at least 1, not {frames}")
     kind = dataset_kind(root)
+    if results is not None and kind != "object":
+        raise RoadsightError(f"{root}: --results draws KITTI object detections, but this is "
+                             f"{kind} data")
     if kind == "steering":
         tiles = _steering_tiles(root / "driving_log.csv", frames, 320)
         columns = columns or 4
@@ -148,7 +178,8 @@ def contact_sheet(root: str | Path, out: str | Path, frames: int = 12,
         tiles = _tracking_tiles(root, frames, 620)
         columns = columns or 2
     else:
-        tiles = _object_tiles(root, frames, 620)
+        tiles = _object_tiles(root, frames, 620, None if results is None else Path(results),
+                              min_score)
         columns = columns or 2
     if not tiles:
         raise RoadsightError(f"{root}: no frames to draw")
@@ -160,6 +191,10 @@ def contact_sheet(root: str | Path, out: str | Path, frames: int = 12,
     for i, tile in enumerate(tiles):
         sheet.paste(tile, ((i % columns) * (tw + 4), (i // columns) * (th + 4)))
     buffer = io.BytesIO()
-    sheet.save(buffer, format="PNG")
+    # JPEG for sheets of photos meant for a page (a fifth of the PNG's bytes), else lossless.
+    if Path(out).suffix.lower() in (".jpg", ".jpeg"):
+        sheet.save(buffer, format="JPEG", quality=85)
+    else:
+        sheet.save(buffer, format="PNG")
     atomic_write_bytes(out, buffer.getvalue())
     return Path(out)
