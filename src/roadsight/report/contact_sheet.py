@@ -161,9 +161,8 @@ def contact_sheet(root: str | Path, out: str | Path, frames: int = 12,
                   columns: int | None = None, results: str | Path | None = None,
                   min_score: float = 0.5) -> Path:
     """Draw ``frames`` frames of the data set at ``root`` into one PNG (or JPEG, by the suffix)
-    at ``out``; with
-    ``results`` (a folder of KITTI result files, object roots only) their detections scoring
-    at least ``min_score`` over the labels."""
+    at ``out``; with ``results`` (a folder of KITTI result files, object roots only) the
+    detections scoring at least ``min_score``, over the labels."""
     root = Path(root)
     if frames < 1:
         raise RoadsightError(f"--frames must be at least 1, not {frames}")
