@@ -183,17 +183,16 @@ def cross_validate(config: DetectConfig, roots: Sequence[str | Path], out: str |
     from roadsight.report.pr_curves import write_pr_curves
 
     out = Path(out)
-    runs = ([(config, out, name)] if seeds is None else
-            [(replace(config, seed=s), out / f"seed-{s}", f"{name}, seed {s}") for s in seeds])
+    runs = ([(config, out, "")] if seeds is None else
+            [(replace(config, seed=s), out / f"seed-{s}", f", seed {s}") for s in seeds])
     recipe, alone = [], []
-    for run_config, where, row_name in runs:
-        recipe.append(crossval(run_config, roots, where, name=row_name, zero_shot=zero_shot,
-                               device=device, progress=progress))
+    for run_config, where, suffix in runs:
+        recipe.append(crossval(run_config, roots, where, name=name + suffix,
+                               zero_shot=zero_shot, device=device, progress=progress))
         write_pr_curves(recipe[-1].result, where / "plots")
         if baseline:
             alone.append(crossval(baseline_config(run_config), roots, where / "baseline",
-                                  name=BASELINE + row_name[len(name):], device=device,
-                                  progress=progress))
+                                  name=BASELINE + suffix, device=device, progress=progress))
             write_pr_curves(alone[-1].result, where / "baseline" / "plots")
     rows = [row.to_json_dict() for row in recipe]
     base_rows = [row.to_json_dict() for row in alone]

@@ -27,6 +27,11 @@
 #   seed 3        14.88          19.28                  23.81                23.98    24.74      12.72
 #   mean          15.19          23.81                  29.41                30.05    24.69      15.11
 # r2 against r1: -0.64 on the mean (-3.42 to +1.91 per seed), inside the seeds' spread (23-38).
+# Seeds 4-7 (this file unchanged): 27.67 / 29.58 / 28.08 / 22.95, so over seeds 0-7 Car Moderate
+# is 28.24 (sd 5.10; E / H 21.31 / 25.38), real only REALONLY. Judged over the same eight seeds by a
+# rule fixed before their runs (adopt only if the 95 % t-interval of the per-seed difference
+# excludes 0), and left out: copy_paste.prob=0 (27.53, difference -0.71 [-4.47, +3.05]) and
+# two more test-time scales, 1.375 and 1.5 (29.34, +1.10 [-0.78, +2.98], ~1.8x the pixels).
 # Why lr 0.001 and warm-up 100: the fine-tuned real result follows how well the synthetic
 # pretraining learnt its own world, and at lr 0.002 that was a lottery over seeds (with a
 # 20-step warm-up seed 3 blew up, mean loss 34 over steps 51-100). The pretraining's Car
@@ -50,7 +55,8 @@
 # (no change: it chose each seed's own pretraining on seeds 0-2; seed 3's scored as low as 2's).
 # Pedestrian (10 Moderate objects) and
 # Cyclist (2) stay ~0. Zero-shot (the pretraining alone, ten views, all 40 frames) Car
-# Moderate 0.19 / 0.68 / 2.00 / 0.24 for seeds 0-3 (r1's frames: 0.08 / 1.77 for seeds 0 / 1;
+# Moderate 0.19 / 0.68 / 2.00 / 0.24 / 0.34 / 0.00 / 0.00 / 0.02 for seeds 0-7, mean 0.43
+# (r1's frames: 0.08 / 1.77 for seeds 0 / 1;
 # lr 0.002, warm-up 100: 0.13 / 0.12 / 0.18 / 0.21).
 # Measured on r2 and left out, ten views: the detailed car look (data.synthetic.car_look=
 # detailed) lifts zero-shot to 2.93 / 5.45 / 5.14 (seeds 0-2) but fine-tuned it gives 25.01 /
@@ -58,9 +64,7 @@
 # the image box of the projected 3D box (the 40 real frames' car boxes are that to within 1 %;
 # the synthetic silhouette boxes are 0.95 x 0.90 of it), fixed the zero-shot boxes' height
 # (median ratio to the real box 0.86 -> 1.03) but gave 20.36 / 28.44 fine-tuned on seeds
-# 0 / 1 and zero-shot 0.17 / 1.09, so the labels stay silhouettes. Without copy-paste
-# (data.augment.copy_paste.prob=0): 33.55 / 30.64 / 29.45 / 27.18 (mean 30.21, this file
-# 29.41), inside the seeds' noise (per seed -7.0 to +6.1), so copy-paste stays.
+# 0 / 1 and zero-shot 0.17 / 1.09, so the labels stay silhouettes.
 # Ablation, seed 0, on the recipe before 2026-12-22's k-means fix (its anchors differ) and
 # with warm-up 20, Car E / M / H, NMS only -> + flip + voting:
 #   this recipe                           22.18 / 20.71 / 18.53 -> 27.12 / 28.49 / 24.96
