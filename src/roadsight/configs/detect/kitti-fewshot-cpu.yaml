@@ -27,11 +27,12 @@
 #   seed 3        14.88          19.28                  23.81                23.98    24.74      12.72
 #   mean          15.19          23.81                  29.41                30.05    24.69      15.11
 # r2 against r1: -0.64 on the mean (-3.42 to +1.91 per seed), inside the seeds' spread (23-38).
-# Seeds 4-7 (this file unchanged): 27.67 / 29.58 / 28.08 / 22.95, so over seeds 0-7 Car Moderate
-# is 28.24 (sd 5.10; E / H 21.31 / 25.38), real only REALONLY. Judged over the same eight seeds by a
-# rule fixed before their runs (adopt only if the 95 % t-interval of the per-seed difference
-# excludes 0), and left out: copy_paste.prob=0 (27.53, difference -0.71 [-4.47, +3.05]) and
-# two more test-time scales, 1.375 and 1.5 (29.34, +1.10 [-0.78, +2.98], ~1.8x the pixels).
+# Seeds 4-7 (this file unchanged): 27.67 / 29.58 / 28.08 / 22.95, so over seeds 0-7 Car
+# Moderate is 28.24 (sd 5.10; E / H 21.31 / 25.38), real only 15.34 (sd 3.08). Judged over the
+# same eight seeds by a rule fixed before their runs (adopt only if the 95 % t-interval of the
+# per-seed difference excludes 0), and left out: copy_paste.prob=0 (27.53, difference -0.71
+# [-4.47, +3.05]) and two more test-time scales, 1.375 and 1.5 (29.34, +1.10 [-0.78, +2.98],
+# ~1.8x the pixels).
 # Why lr 0.001 and warm-up 100: the fine-tuned real result follows how well the synthetic
 # pretraining learnt its own world, and at lr 0.002 that was a lottery over seeds (with a
 # 20-step warm-up seed 3 blew up, mean loss 34 over steps 51-100). The pretraining's Car
