@@ -260,7 +260,8 @@ def test_cli_seeds_run_the_whole_cross_validation_and_its_baseline_once_per_seed
     assert table in capsys.readouterr().out
     mean = statistics.mean(r["kitti"]["classes"]["Car"]["moderate"]["ap_r40"] or 0.0
                            for r in rows)
-    assert "| tiny: mean of 2 | " in table and f" / {mean:.2f} / " in table
+    mean_row = next(line for line in table.splitlines() if line.startswith("| tiny: mean of 2 |"))
+    assert mean_row.split(" | ")[1].split(" / ")[1] == f"{mean:.2f}"
     assert "| tiny: sd of 2 | " in table
     # Each seed's baseline sits in its folder; their summary follows the recipe's.
     assert json.loads((out / "seed-5" / "baseline" / "cv.json").read_text())["name"] == (

@@ -18,7 +18,7 @@ class SeedList(click.ParamType):
     name = "SEEDS"
 
     def convert(self, value, param, ctx) -> list[int]:
-        if isinstance(value, list):
+        if isinstance(value, list):  # click may hand an already converted value back
             return value
         seeds: list[int] = []
         for part in str(value).split(","):

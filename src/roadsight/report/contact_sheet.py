@@ -164,6 +164,7 @@ def contact_sheet(root: str | Path, out: str | Path, frames: int = 12,
     at ``out``; with ``results`` (a folder of KITTI result files, object roots only) the
     detections scoring at least ``min_score``, over the labels."""
     root = Path(root)
+    results = None if results is None else Path(results)
     if frames < 1:
         raise RoadsightError(f"--frames must be at least 1, not {frames}")
     kind = dataset_kind(root)
@@ -177,8 +178,7 @@ def contact_sheet(root: str | Path, out: str | Path, frames: int = 12,
         tiles = _tracking_tiles(root, frames, 620)
         columns = columns or 2
     else:
-        tiles = _object_tiles(root, frames, 620, None if results is None else Path(results),
-                              min_score)
+        tiles = _object_tiles(root, frames, 620, results, min_score)
         columns = columns or 2
     if not tiles:
         raise RoadsightError(f"{root}: no frames to draw")
