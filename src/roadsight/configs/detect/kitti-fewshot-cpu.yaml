@@ -32,7 +32,9 @@
 # same eight seeds by a rule fixed before their runs (adopt only if the 95 % t-interval of the
 # per-seed difference excludes 0), and left out: copy_paste.prob=0 (27.53, difference -0.71
 # [-4.47, +3.05]) and two more test-time scales, 1.375 and 1.5 (29.34, +1.10 [-0.78, +2.98],
-# ~1.8x the pixels).
+# ~1.8x the pixels). A Distance-IoU term in the fine-tuning only (model.loss.iou_weight=2.0, the
+# cached pretrainings kept) gave 28.73 / 33.38 / 24.52 / 23.03 on seeds 0-3 (-1.99 [-6.17,
+# +2.18]) and was stopped there: as many cars' top box reached IoU 0.7 as without it.
 # Why lr 0.001 and warm-up 100: the fine-tuned real result follows how well the synthetic
 # pretraining learnt its own world, and at lr 0.002 that was a lottery over seeds (with a
 # 20-step warm-up seed 3 blew up, mean loss 34 over steps 51-100). The pretraining's Car
