@@ -35,6 +35,10 @@
 # ~1.8x the pixels). A Distance-IoU term in the fine-tuning only (model.loss.iou_weight=2.0, the
 # cached pretrainings kept) gave 28.73 / 33.38 / 24.52 / 23.03 on seeds 0-3 (-1.99 [-6.17,
 # +2.18]) and was stopped there: as many cars' top box reached IoU 0.7 as without it.
+# Four fresh seeds run after every choice (8-11, each its own pretraining, this file unchanged):
+# 18.68 / 17.90 / 30.72 / 22.90 (mean 22.55), so over seeds 0-11 Car Moderate is 26.34 (sd 5.81);
+# real only on them 13.32 / 11.94 / 14.99 / 16.16 (14.93 over seeds 0-11); fourteen views on
+# them +1.55 [-1.55, +4.65] (t(3)), still not adopted.
 # Why lr 0.001 and warm-up 100: the fine-tuned real result follows how well the synthetic
 # pretraining learnt its own world, and at lr 0.002 that was a lottery over seeds (with a
 # 20-step warm-up seed 3 blew up, mean loss 34 over steps 51-100). The pretraining's Car
