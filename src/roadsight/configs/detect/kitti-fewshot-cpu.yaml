@@ -32,9 +32,11 @@
 # same eight seeds by a rule fixed before their runs (adopt only if the 95 % t-interval of the
 # per-seed difference excludes 0), and left out: copy_paste.prob=0 (27.53, difference -0.71
 # [-4.47, +3.05]) and two more test-time scales, 1.375 and 1.5 (29.34, +1.10 [-0.78, +2.98],
-# ~1.8x the pixels). A Distance-IoU term in the fine-tuning only (model.loss.iou_weight=2.0, the
-# cached pretrainings kept) gave 28.73 / 33.38 / 24.52 / 23.03 on seeds 0-3 (-1.99 [-6.17,
-# +2.18]) and was stopped there: as many cars' top box reached IoU 0.7 as without it.
+# ~1.8x the pixels). A Distance-IoU term in the fine-tuning only (model.loss.iou_weight=2.0 with
+# the cached pretrainings kept, through a change to detect.pretrain.pretrain_config that was not
+# kept: on main the override enters the pretraining too) gave 28.73 / 33.38 / 24.52 / 23.03 on
+# seeds 0-3 (-1.99 [-6.17, +2.18]) and was stopped there: as many cars' top box reached IoU 0.7
+# as without it.
 # Four fresh seeds run after every choice (8-11, each its own pretraining, this file unchanged):
 # 18.68 / 17.90 / 30.72 / 22.90 (mean 22.55), so over seeds 0-11 Car Moderate is 26.34 (sd 5.81);
 # real only on them 13.32 / 11.94 / 14.99 / 16.16 (14.93 over seeds 0-11); fourteen views on
