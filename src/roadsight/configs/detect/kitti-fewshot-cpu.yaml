@@ -12,9 +12,8 @@
 # densified thin anchors, best_k 4, class weights, per-class top-k; see that file).
 # Measured with `roadsight detect cv --config kitti-fewshot-cpu --data shared/data/kitti_object
 # --data shared/data/kitti_object_val --out OUT` (each root held out once, both roots'
-# out-of-fold result files in ONE KITTI evaluation), twelve seeds: Car AP|R40 Moderate 26.34
-# (sd 5.81, 17.90-37.59), the real frames alone from scratch 14.93, this file's pretraining
-# alone (zero-shot) 0.32; Pedestrian and Cyclist ~0. docs/kitti-fewshot.md has every run, and
+# out-of-fold result files in ONE KITTI evaluation). The README ("Real frames") gives the
+# result over seeds next to the real frames alone; docs/kitti-fewshot.md has every run, and
 # every variant measured and left out (each judged by a rule fixed before its runs: adopt only
 # if the 95 % t-interval of its per-seed difference to this file excludes 0).
 # Why lr 0.001 and warm-up 100: at lr 0.002 the pretraining was a lottery over seeds (with a
