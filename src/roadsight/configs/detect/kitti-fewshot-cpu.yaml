@@ -29,7 +29,7 @@
 # Why half-synthetic fine-tuning batches (share 0.5): on seeds 0-1, shares 0.25 and 0.75 scored
 # 28.03 / 27.36 and 22.31 / 30.72 against 32.85 / 37.59; share 0 scored 29.28 on seed 0.
 # Why 300 synthetic frames: 1200 (same 600 pretraining steps) scored 32.22 / 32.73 on seeds 0-1.
-# (Each judged and stopped by a rule written before its runs; docs/kitti-fewshot.md.)
+# Each of these stopped after two seeds; docs/kitti-fewshot.md says by which rule.
 # Why plain cars and silhouette labels: the detailed car look (data.synthetic.car_look) lifts
 # zero-shot to ~4.5 but fine-tunes worse (23.25 against 31.28, seeds 0-2), and labelling the
 # synthetic cars by their projected 3D box as KITTI does fine-tuned worse on seeds 0-1.
