@@ -64,6 +64,47 @@ def test_predict_writes_results_and_drawings(trained, tiny_kitti, tmp_path) -> N
     assert len(list((tmp_path / "images").glob("*.png"))) == 6
 
 
+def test_val_of_a_checkpoint_twice_is_an_ensemble_with_the_same_boxes_at_twice_the_cost(
+        trained, tiny_kitti, tmp_path) -> None:
+    import json
+
+    last = str(trained / "checkpoints" / "last.pt")
+    run("detect", "val", "--model", last, "--data", str(tiny_kitti), "--out", str(tmp_path / "a"))
+    text = run("detect", "val", "--model", last, "--model", last, "--data", str(tiny_kitti),
+               "--out", str(tmp_path / "b"))
+    assert f"model {last} + {last}" in text
+    one, two = (json.loads((tmp_path / d / "val.json").read_text())["model_size"]
+                for d in ("a", "b"))
+    assert two["parameters"] == 2 * one["parameters"]
+    # Two identical models: every box twice, NMS keeps one, the vote averages equal boxes.
+    files = sorted((tmp_path / "a" / "data").glob("*.txt"))
+    assert len(files) == 6 and sum(len(p.read_text().splitlines()) for p in files) > 6
+    for path in files:
+        assert (tmp_path / "b" / "data" / path.name).read_text() == path.read_text()
+
+
+def test_an_ensemble_refuses_onnx_members_and_models_that_disagree(trained, tiny_config,
+                                                                   tmp_path, capsys) -> None:
+    from roadsight.core.errors import RoadsightError
+    from roadsight.detect.model import build_detector
+    from roadsight.detect.predictor import EnsemblePredictor, TorchPredictor
+
+    last = str(trained / "checkpoints" / "last.pt")
+    onnx_path = tmp_path / "m.onnx"
+    run("detect", "export", "--model", last, "--out", str(onnx_path))
+    with pytest.raises(SystemExit) as stop:
+        main(["detect", "predict", "--model", last, "--model", str(onnx_path), str(tmp_path),
+              "--out", str(tmp_path / "p")])
+    assert stop.value.code == 2
+    err = capsys.readouterr().err
+    assert f"{onnx_path}: an ensemble runs .pt checkpoints only" in err
+    assert "Traceback" not in err and not (tmp_path / "p").exists()
+    small = TorchPredictor(build_detector(tiny_config()))
+    wide = TorchPredictor(build_detector(tiny_config(input_size="[128,48]")))
+    with pytest.raises(RoadsightError, match=r"b.pt: input_size \(48, 128\) differs from a.pt"):
+        EnsemblePredictor([small, wide], ["a.pt", "b.pt"])
+
+
 def test_export_then_predict_with_onnx_runtime(trained, tiny_kitti, tmp_path) -> None:
     onnx_path = tmp_path / "m.onnx"
     text = run("detect", "export", "--model", str(trained / "checkpoints" / "last.pt"),

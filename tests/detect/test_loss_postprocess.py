@@ -194,3 +194,27 @@ def test_box_voting_averages_the_overlapping_boxes_of_the_kept_ones_class_by_sco
     torch.testing.assert_close(voted["boxes"][1], boxes[0, 3])  # alone in its class
     torch.testing.assert_close(voted["boxes"][2], boxes[0, 2])  # box 0 is no voter of it
     torch.testing.assert_close(plain["boxes"][0], boxes[0, 0])
+
+
+def test_merged_outputs_take_each_models_top_k_then_one_nms_and_vote() -> None:
+    # Model a and model b each see the same car a little differently (IoU 0.68), and b alone
+    # finds a second car. With pre_nms_top_k 2 per model, a shared top-k over both models'
+    # four candidates would keep a's two boxes of the first car and drop b's second car.
+    a_boxes = torch.tensor([[[10.0, 10.0, 50.0, 50.0], [11.0, 11.0, 51.0, 51.0],
+                             [60.0, 60.0, 90.0, 90.0]]])
+    a_scores = torch.tensor([[[0.9], [0.85], [0.0]]])
+    b_boxes = torch.tensor([[[14.0, 14.0, 54.0, 54.0], [60.0, 60.0, 90.0, 90.0],
+                             [0.0, 0.0, 5.0, 5.0]]])
+    b_scores = torch.tensor([[[0.6], [0.5], [0.0]]])
+    post = Postprocess(score_threshold=0.05, pre_nms_top_k=2, box_voting=0.5)
+    merged = post.merged([(a_boxes, a_scores), (b_boxes, b_scores)], (100, 100))[0]
+    assert merged["scores"].tolist() == pytest.approx([0.9, 0.5])
+    voters = torch.cat([a_boxes[0, :2], b_boxes[0, :1]])
+    expected = (torch.tensor([0.9, 0.85, 0.6])[:, None] * voters).sum(0) / 2.35
+    torch.testing.assert_close(merged["boxes"][0], expected)  # both models' boxes averaged
+    torch.testing.assert_close(merged["boxes"][1], b_boxes[0, 1])
+    # One model's outputs merged are exactly the plain call.
+    alone = post.merged([(a_boxes, a_scores)], (100, 100))[0]
+    plain = post(a_boxes, a_scores, (100, 100))[0]
+    for key in ("boxes", "scores", "labels"):
+        torch.testing.assert_close(alone[key], plain[key])

@@ -165,9 +165,10 @@ def train(preset: str, data: tuple[str, ...], mix: str | None, init: str | None,
 
 
 @group.command(context_settings=CONTEXT)
-@click.option("--model", "model_path", required=True, type=click.Path(dir_okay=False),
-              callback=needs_task("detect", onnx=True),
-              help="Detector checkpoint (.pt) or ONNX export (.onnx).")
+@click.option("--model", "model_paths", required=True, multiple=True,
+              type=click.Path(dir_okay=False), callback=needs_task("detect", onnx=True),
+              help="Detector checkpoint (.pt) or ONNX export (.onnx). Repeat it to evaluate "
+                   "an ensemble of checkpoints (their boxes merged by one NMS and vote).")
 @click.option("--data", required=True, type=click.Path(file_okay=False),
               help="KITTI object root with labels.")
 @click.option("--split", default="val", show_default=True,
@@ -180,18 +181,19 @@ def train(preset: str, data: tuple[str, ...], mix: str | None, init: str | None,
                    "and the metrics, speed and model size to OUT/val.json.")
 @click.option("--device", default="cpu", show_default=True,
               help="cpu, cuda, cuda:1 or auto (a .pt model; an .onnx one runs on the CPU).")
-def val(model_path: str, data: str, split: str, limit: int, out: str | None,
+def val(model_paths: tuple[str, ...], data: str, split: str, limit: int, out: str | None,
         device: str) -> None:
     """Official KITTI 2D evaluation (AP|R40, AP|R11) of a model, with speed (preprocess,
     inference, postprocess per image) and, for a .pt model, its size."""
     from roadsight.core.device import resolve_device
     from roadsight.datasets.detection import DetectionFrames
     from roadsight.detect.evaluate import Timing, evaluate_predictor, speed_line, write_val_json
-    from roadsight.detect.predictor import TorchPredictor, load_predictor
+    from roadsight.detect.predictor import EnsemblePredictor, TorchPredictor, load_predictors
     from roadsight.detect.profile import gflops, parameter_count, size_mb
     from roadsight.formats.kitti_object import KittiObjectRoot, write_results
 
-    predictor = load_predictor(model_path, str(resolve_device(device)))
+    predictor = load_predictors(model_paths, str(resolve_device(device)))
+    model_name = " + ".join(model_paths)
     chosen = split if KittiObjectRoot(data).split_path(split).exists() else "all"
     if chosen != split:
         click.echo(f"note: {KittiObjectRoot(data).split_path(split)} not found: evaluating "
@@ -200,15 +202,18 @@ def val(model_path: str, data: str, split: str, limit: int, out: str | None,
     frames = DetectionFrames(data, predictor.classes, [w, h], split=chosen)
     timing = Timing()
     result, rows = evaluate_predictor(predictor, frames, limit, progress=True, timing=timing)
-    click.echo(f"{len(rows)} frames of {data} ({chosen}), model {model_path}, input {w}x{h}")
+    click.echo(f"{len(rows)} frames of {data} ({chosen}), model {model_name}, input {w}x{h}")
     click.echo(result.table())
     speed = timing.summary()
     click.echo(speed_line(speed, predictor.input_size))
     size = None
-    if isinstance(predictor, TorchPredictor):
-        model = predictor.model
-        size = {"parameters": parameter_count(model), "gflops": gflops(model),
-                "size_mb": size_mb(model)}
+    members = (predictor.members if isinstance(predictor, EnsemblePredictor) else
+               [predictor] if isinstance(predictor, TorchPredictor) else [])
+    if members:  # an ensemble costs the sum of its models
+        models = [member.model for member in members]
+        size = {"parameters": sum(parameter_count(m) for m in models),
+                "gflops": sum(gflops(m) for m in models),
+                "size_mb": sum(size_mb(m) for m in models)}
         click.echo(f"model: {size['parameters'] / 1e6:.2f} M parameters, "
                    f"{size['gflops']:.1f} GFLOPs, {size['size_mb']:.1f} MB")
     if out:
@@ -222,15 +227,16 @@ def val(model_path: str, data: str, split: str, limit: int, out: str | None,
         for name, kinds in counts.items():
             click.echo(f"errors {name} (score >= {thresholds[name]:.2f}): "
                        + ", ".join(f"{kind} {n}" for kind, n in kinds.items()))
-        write_val_json(Path(out) / "val.json", result, speed, model=model_path, data=data,
+        write_val_json(Path(out) / "val.json", result, speed, model=model_name, data=data,
                        split=chosen, frames=len(rows), input=f"{w}x{h}", model_size=size)
         click.echo(f"wrote {out}/data, {out}/gallery and {out}/val.json")
 
 
 @group.command(context_settings=CONTEXT)
-@click.option("--model", "model_path", required=True, type=click.Path(dir_okay=False),
-              callback=needs_task("detect", onnx=True),
-              help="Detector checkpoint (.pt) or ONNX export (.onnx).")
+@click.option("--model", "model_paths", required=True, multiple=True,
+              type=click.Path(dir_okay=False), callback=needs_task("detect", onnx=True),
+              help="Detector checkpoint (.pt) or ONNX export (.onnx). Repeat it to run an "
+                   "ensemble of checkpoints (their boxes merged by one NMS and vote).")
 @click.argument("source", type=click.Path())
 @click.option("--out", default="runs/detect/predict", show_default=True,
               type=OutputPath(file_okay=False),
@@ -246,15 +252,15 @@ def val(model_path: str, data: str, split: str, limit: int, out: str | None,
               help="Draw only boxes at or above this score (all are written to data/).")
 @click.option("--device", default="cpu", show_default=True,
               help="cpu, cuda, cuda:1 or auto (a .pt model; an .onnx one runs on the CPU).")
-def predict(model_path: str, source: str, out: str, video: str | None, fps: float | None,
-            draw_score: float, device: str) -> None:
+def predict(model_paths: tuple[str, ...], source: str, out: str, video: str | None,
+            fps: float | None, draw_score: float, device: str) -> None:
     """Detect objects in SOURCE: an image, a folder of images, a KITTI root or a video file
     (.mp4, .avi, .mov, .mkv)."""
     from roadsight.core.device import resolve_device
     from roadsight.detect.predict import predict_source
-    from roadsight.detect.predictor import load_predictor
+    from roadsight.detect.predictor import load_predictors
 
-    predictor = load_predictor(model_path, str(resolve_device(device)))
+    predictor = load_predictors(model_paths, str(resolve_device(device)))
     run = predict_source(predictor, source, out, draw_score, video=video, fps=fps)
     click.echo(f"{run.frames} {run.unit}, {run.boxes} boxes with score >= {draw_score}; wrote "
                + " and ".join(str(path) for path in run.outputs))

@@ -23,6 +23,7 @@ MMDetection's TTA do the same with merged views). Each view costs a pass of the 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass, field
 
 import torch
@@ -61,22 +62,37 @@ class Postprocess:
     def __call__(self, boxes: Tensor, scores: Tensor, image_size: tuple[int, int]
                  ) -> list[dict[str, Tensor]]:
         """``boxes (N, A, 4)`` in input pixels, ``scores (N, A, C)``, ``image_size (H, W)``."""
+        return self.merged([(boxes, scores)], image_size)
+
+    def merged(self, outputs: Sequence[tuple[Tensor, Tensor]], image_size: tuple[int, int]
+               ) -> list[dict[str, Tensor]]:
+        """Detections from several models' ``(boxes, scores)`` on the same images (an
+        ensemble, ``detect.predictor.EnsemblePredictor``): each model's own candidates (its
+        top-k), then one NMS and one box vote over all of them, so the models' boxes of an
+        object are averaged like the test-time views' are. One model is :meth:`__call__`."""
         out = []
-        num_classes = scores.shape[-1]
-        for img_boxes, img_scores in zip(boxes, scores, strict=True):
-            flat = img_scores.flatten()  # (A*C,) anchor-major
-            keep = self._candidates(flat, num_classes)
-            anchor, label = keep // num_classes, keep % num_classes
-            b = clip_boxes_to_image(img_boxes[anchor], image_size)
-            s = flat[keep]
-            valid = (b[:, 2] > b[:, 0]) & (b[:, 3] > b[:, 1])
-            b, s, label = b[valid], s[valid], label[valid]
+        for i in range(len(outputs[0][0])):
+            picked = [self._picked(boxes[i], scores[i], image_size) for boxes, scores in outputs]
+            b, s, label = (torch.cat(parts) for parts in zip(*picked, strict=True))
             kept = batched_nms(b, s, label, self.nms_iou)[: self.max_detections]
             kept_boxes = b[kept]
             if self.box_voting > 0:
                 kept_boxes = vote_boxes(kept_boxes, label[kept], b, s, label, self.box_voting)
             out.append({"boxes": kept_boxes, "scores": s[kept], "labels": label[kept] + 1})
         return out
+
+    def _picked(self, img_boxes: Tensor, img_scores: Tensor, image_size: tuple[int, int]
+                ) -> tuple[Tensor, Tensor, Tensor]:
+        """One image's candidates: boxes clipped to the image (empty ones dropped), their
+        scores and 0-based labels."""
+        num_classes = img_scores.shape[-1]
+        flat = img_scores.flatten()  # (A*C,) anchor-major
+        keep = self._candidates(flat, num_classes)
+        anchor, label = keep // num_classes, keep % num_classes
+        b = clip_boxes_to_image(img_boxes[anchor], image_size)
+        s = flat[keep]
+        valid = (b[:, 2] > b[:, 0]) & (b[:, 3] > b[:, 1])
+        return b[valid], s[valid], label[valid]
 
     def _candidates(self, flat: Tensor, num_classes: int) -> Tensor:
         """Indices into ``flat`` (anchor-major ``A*C`` scores) above the threshold, best first:

@@ -101,6 +101,58 @@ class TorchPredictor:
             torch.cuda.synchronize(self.device)
 
 
+class EnsemblePredictor:
+    """Several detectors as one: every model sees the same input (with its own test-time views),
+    and one post-processing (the first model's) merges all their candidates
+    (``Postprocess.merged``). Why: on few real frames a detector's quality is a lottery over
+    its training seed, and averaging independently trained models is what evens it out
+    (``docs/kitti-fewshot.md``, ensembles); YOLOv5's ``--weights a.pt b.pt`` does the same.
+    The models must agree on classes and input size; each costs its own passes."""
+
+    def __init__(self, members: Sequence[TorchPredictor], names: Sequence[str]) -> None:
+        if len(members) < 2:
+            raise RoadsightError("an ensemble needs at least two models")
+        first = members[0]
+        for member, name in zip(members[1:], names[1:], strict=True):
+            for what in ("classes", "input_size"):
+                if getattr(member, what) != getattr(first, what):
+                    raise RoadsightError(
+                        f"{name}: {what} {getattr(member, what)} differs from {names[0]}'s "
+                        f"{getattr(first, what)}; an ensemble's models must agree on them")
+        self.members = list(members)
+        self.classes = first.classes
+        self.input_size = first.input_size
+        self.device = first.device
+
+    def __call__(self, images: Sequence[np.ndarray]) -> list[dict[str, np.ndarray]]:
+        return self.postprocess(self.infer(self.preprocess(images)), image_sizes(images))
+
+    def preprocess(self, images: Sequence[np.ndarray]) -> Tensor:
+        return self.members[0].preprocess(images)
+
+    @torch.no_grad()
+    def infer(self, x: Tensor) -> list[tuple[Tensor, Tensor]]:
+        """Each model's decoded boxes and class scores, ``(B, A_m, 4)`` and ``(B, A_m, C)``."""
+        outputs = []
+        for member in self.members:
+            model = member.model
+            deltas, logits, anchors = model.predict_raw(x)
+            outputs.append((model.decode(deltas, anchors),
+                            class_scores(logits, model.loss.background)))
+        return outputs
+
+    @torch.no_grad()
+    def postprocess(self, raw: list[tuple[Tensor, Tensor]], sizes: list[tuple[int, int]]
+                    ) -> list[dict[str, np.ndarray]]:
+        first = self.members[0].model
+        detections = first.postprocess.merged(raw, first.input_size)
+        return _numpy([rescale(d, first.input_size, size)
+                       for d, size in zip(detections, sizes, strict=True)])
+
+    def synchronize(self) -> None:
+        self.members[0].synchronize()
+
+
 def config_from_metadata(meta: Mapping[str, str], path: str | Path) -> ModelConfig:
     """The model config an ONNX export carries in its metadata (``export.export_onnx``)."""
     from roadsight.core.config import config_from_dict
@@ -171,3 +223,17 @@ def load_predictor(path: str | Path, device: str = "cpu") -> Predictor:
     from roadsight.core.checkpoint import load_model
 
     return TorchPredictor(load_model(path, task="detect"), device)
+
+
+def load_predictors(paths: Sequence[str | Path], device: str = "cpu") -> Predictor:
+    """One model as :func:`load_predictor` loads it; several (checkpoints only) as an
+    :class:`EnsemblePredictor`."""
+    if len(paths) == 1:
+        return load_predictor(paths[0], device)
+    members = []
+    for path in paths:
+        if Path(path).suffix == ".onnx":
+            raise RoadsightError(f"{path}: an ensemble runs .pt checkpoints only (ONNX "
+                                 "exports are not supported in one); give the checkpoints")
+        members.append(load_predictor(path, device))
+    return EnsemblePredictor(members, [str(p) for p in paths])
