@@ -14,7 +14,8 @@ def run(*args: str) -> str:
     return result.output
 
 
-@pytest.mark.parametrize("command", ["anchors", "train", "val", "predict", "export"])
+@pytest.mark.parametrize("command", ["anchors", "train", "val", "predict", "export",
+                                     "cv-ensemble"])
 def test_every_command_explains_itself(command: str) -> None:
     text = run("detect", command, "--help")
     assert "Usage:" in text and len(text.splitlines()) > 5

@@ -288,3 +288,43 @@ def test_cv_table_names_the_file_that_is_not_a_cv_json(tmp_path) -> None:
         table_of_files([tmp_path / "run"])
     with pytest.raises(RoadsightError, match=r"empty: no cv.json"):
         table_of_files([tmp_path / "empty"])
+
+
+def test_cv_ensemble_merges_the_runs_fold_by_fold_and_scores_them_once(tmp_path, two_roots,
+                                                                       tiny_config,
+                                                                       kitti_root_factory
+                                                                       ) -> None:
+    from click.testing import CliRunner
+
+    from roadsight.cli.main import main_group
+    from roadsight.detect.crossval_ensemble import ensemble_crossval
+
+    config = apply_overrides(dataclasses.replace(DetectConfig(), model=tiny_config()), TINY_RUN)
+    a = crossval(config, two_roots, tmp_path / "a", name="a", progress=False)
+    crossval(apply_overrides(config, ["seed=1"]), two_roots, tmp_path / "b", name="b",
+             progress=False)
+    both = ensemble_crossval([tmp_path / "a", tmp_path / "b"], tmp_path / "ab", name="ab")
+    assert [f["models"] for f in both.folds] == [
+        [str(tmp_path / run / f"fold-{k}" / "checkpoints" / "last.pt") for run in "ab"]
+        for k in (0, 1)]
+    assert [f["frames"] for f in both.folds] == [3, 2]
+    assert sorted(p.stem for p in (tmp_path / "ab" / "data").glob("*.txt")) == [
+        "000000", "000001", "000002", "000010", "000011"]
+    again = evaluate_frames(pooled_ground_truth(two_roots), tmp_path / "ab" / "data",
+                            classes=("Car",))
+    assert again.classes["Car"]["moderate"].ap_r40 == pytest.approx(both.ap("Car", "moderate"))
+    # A run merged with itself is the run: each box twice, NMS keeps one, the vote is the box.
+    itself = ensemble_crossval([tmp_path / "a", tmp_path / "a"], tmp_path / "aa", name="aa")
+    assert itself.ap("Car", "moderate") == pytest.approx(a.ap("Car", "moderate"))
+    for path in sorted((tmp_path / "a" / "data").glob("*.txt")):
+        assert (tmp_path / "aa" / "data" / path.name).read_text() == path.read_text()
+    # Runs over other folds are refused, naming the run.
+    other = [two_roots[0], renumbered(kitti_root_factory(tmp_path / "c", 2, seed=3), 20)]
+    crossval(config, other, tmp_path / "c-run", name="c", progress=False)
+    with pytest.raises(RoadsightError, match=r"c-run: held out .* an ensemble merges"):
+        ensemble_crossval([tmp_path / "a", tmp_path / "c-run"], tmp_path / "ac", name="ac")
+    text = CliRunner().invoke(main_group, ["detect", "cv-ensemble", str(tmp_path / "a"),
+                                           str(tmp_path / "b"), "--out", str(tmp_path / "cli")],
+                              catch_exceptions=False).output
+    assert "| ensemble of 2 runs |" in text and "| a |" in text and "| b |" in text
+    assert (tmp_path / "cli" / "table.md").read_text().strip() in text

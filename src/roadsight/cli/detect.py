@@ -7,7 +7,7 @@ from pathlib import Path
 
 import click
 
-from roadsight.cli.detect_cv import cv, cv_table
+from roadsight.cli.detect_cv import cv, cv_ensemble, cv_table
 from roadsight.cli.model_check import CheckedGroup, needs_task
 from roadsight.cli.paths import OutputPath
 from roadsight.core.errors import RoadsightError
@@ -330,3 +330,4 @@ def export(model_path: str, fmt: str, out: str, opset: int, int8: bool, calib: s
 
 group.add_command(cv)
 group.add_command(cv_table)
+group.add_command(cv_ensemble)

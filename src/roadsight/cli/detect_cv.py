@@ -1,5 +1,6 @@
 """``roadsight detect cv``: a preset cross-validated over labelled roots, next to its baseline;
-``roadsight detect cv-table``: saved runs side by side, with their mean and spread."""
+``roadsight detect cv-table``: saved runs side by side, with their mean and spread;
+``roadsight detect cv-ensemble``: saved runs merged into one ensemble and scored."""
 
 from __future__ import annotations
 
@@ -100,3 +101,30 @@ def cv_table(runs: tuple[str, ...], summary: str | None, out: str | None) -> Non
     if out:
         atomic_write_text(Path(out), table + "\n")
     click.echo(table)
+
+
+@click.command("cv-ensemble", context_settings=CONTEXT)
+@click.argument("runs", nargs=-1, required=True, type=click.Path(exists=True))
+@click.option("--out", required=True, type=OutputPath(file_okay=False),
+              help="Writes OUT/data/ (the ensemble's pooled out-of-fold result files), "
+                   "OUT/cv.json and OUT/table.md (the runs' rows, then the ensemble's).")
+@click.option("--name", default=None,
+              help="The ensemble's row name (default: ensemble of N runs).")
+@click.option("--device", default="cpu", show_default=True, help="cpu, cuda, cuda:1 or auto.")
+def cv_ensemble(runs: tuple[str, ...], out: str, name: str | None, device: str) -> None:
+    """Score the ensemble of saved `detect cv` runs (RUNS: their OUT folders or cv.json
+    files, e.g. one preset over several seeds) as one run, training nothing: each held-out
+    root is predicted by every run's model for that fold, their boxes merged by one NMS and
+    box vote (what `detect val --model A --model B` does), all roots scored in ONE KITTI
+    evaluation. The runs must hold out the same roots in the same order."""
+    from roadsight.core.atomic import atomic_write_text
+    from roadsight.core.device import resolve_device
+    from roadsight.detect.crossval import markdown_table, read_cv_files
+    from roadsight.detect.crossval_ensemble import ensemble_crossval
+
+    label = name or f"ensemble of {len(runs)} runs"
+    cv = ensemble_crossval(runs, out, name=label, device=str(resolve_device(device)))
+    table = markdown_table([*read_cv_files(runs), cv.to_json_dict()])
+    atomic_write_text(Path(out) / "table.md", table + "\n")
+    click.echo(table)
+    click.echo(f"wrote {out}/cv.json, {out}/table.md")

@@ -98,18 +98,21 @@ def baseline_config(config: DetectConfig) -> DetectConfig:
     return replace(config, data=replace(config.data, synthetic=None))
 
 
-def predict_root(model_path: Path, root: Path, out_dir: Path, device: str = "cpu",
-                 postprocess: Postprocess | None = None) -> int:
-    """Write ``model_path``'s result file for every frame of ``root`` into ``out_dir``, with
+def predict_root(model_path: Path | Sequence[Path], root: Path, out_dir: Path,
+                 device: str = "cpu", postprocess: Postprocess | None = None) -> int:
+    """Write ``model_path``'s result file (or, given several, their ensemble's:
+    ``detect.predictor.load_predictors``) for every frame of ``root`` into ``out_dir``, with
     ``postprocess`` instead of the checkpoint's own if given."""
     from roadsight.datasets.detection import DetectionFrames
     from roadsight.detect.evaluate import predict_frames
-    from roadsight.detect.predictor import load_predictor
+    from roadsight.detect.predictor import load_predictors
     from roadsight.formats.kitti_object import write_results
 
-    predictor = load_predictor(model_path, device)
+    paths = [model_path] if isinstance(model_path, str | Path) else list(model_path)
+    predictor = load_predictors(paths, device)
     if postprocess is not None:
-        predictor.model.postprocess = postprocess
+        for member in getattr(predictor, "members", [predictor]):
+            member.model.postprocess = postprocess
     w, h = predictor.input_size[1], predictor.input_size[0]
     frames = DetectionFrames(root, predictor.classes, [w, h], split="all")
     rows = predict_frames(predictor, frames)
