@@ -159,11 +159,16 @@ class Detector(nn.Module):
                    sizes: list[tuple[int, int]]) -> list[dict[str, Tensor]]:
         """Post-processing of :meth:`raw`'s outputs: decode (eq. 3.1), class scores, NMS, and
         boxes in the pixels of each image's ``(H, W)`` in ``sizes``."""
-        boxes = self.decode(deltas, anchors)
-        scores = class_scores(logits, self.loss.background)
-        detections = self.postprocess(boxes, scores, self.input_size)
+        detections = self.postprocess(*self.boxes_and_scores(deltas, logits, anchors),
+                                      self.input_size)
         return [rescale(d, self.input_size, size) for d, size in zip(detections, sizes,
                                                                       strict=True)]
+
+    def boxes_and_scores(self, deltas: Tensor, logits: Tensor, anchors: Tensor
+                         ) -> tuple[Tensor, Tensor]:
+        """:meth:`raw`'s outputs as decoded boxes ``(B, A, 4)`` in input pixels and class
+        scores ``(B, A, C)``: what :class:`Postprocess` reads (an ensemble merges several)."""
+        return self.decode(deltas, anchors), class_scores(logits, self.loss.background)
 
 
 def resized(images: Tensor, size: tuple[int, int]) -> Tensor:

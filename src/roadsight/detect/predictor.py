@@ -133,13 +133,8 @@ class EnsemblePredictor:
     @torch.no_grad()
     def infer(self, x: Tensor) -> list[tuple[Tensor, Tensor]]:
         """Each model's decoded boxes and class scores, ``(B, A_m, 4)`` and ``(B, A_m, C)``."""
-        outputs = []
-        for member in self.members:
-            model = member.model
-            deltas, logits, anchors = model.predict_raw(x)
-            outputs.append((model.decode(deltas, anchors),
-                            class_scores(logits, model.loss.background)))
-        return outputs
+        return [member.model.boxes_and_scores(*member.model.predict_raw(x))
+                for member in self.members]
 
     @torch.no_grad()
     def postprocess(self, raw: list[tuple[Tensor, Tensor]], sizes: list[tuple[int, int]]
